@@ -1,0 +1,1 @@
+"""edge-train: learns a static/dynamic segmentation network from SLAM outliers (offline)."""
