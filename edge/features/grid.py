@@ -1,0 +1,103 @@
+"""Spread keypoints over the image: keep the strongest per grid cell, round-robin over cells.
+
+ORB-SLAM2 runs FAST per ~30 px cell and thins the result with an octree so that keypoints cover the
+whole image. The equivalent here, vectorised: each candidate gets its cell and its rank inside the
+cell by response (rank 0 = strongest); candidates are then taken by increasing rank, strongest first
+within a rank, until the quota is filled: first the best corner of every cell, then the second best
+of every cell, and so on. Which candidates exist per cell (high FAST threshold, low one where a
+cell has nothing) is decided by the caller, :mod:`edge.features.orb`.
+
+Also: :func:`empty_cell_runs`, the horizontal runs of cells without a candidate, where the caller
+runs its low-threshold FAST fallback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class CellGrid:
+    """``rows x cols`` cells of ``cell_w x cell_h`` pixels whose top-left corner is ``origin``."""
+
+    origin_x: float
+    origin_y: float
+    cell_w: float
+    cell_h: float
+    cols: int
+    rows: int
+
+    @staticmethod
+    def covering(x0: float, y0: float, width: float, height: float, cell_px: float) -> CellGrid:
+        """Cells of about ``cell_px`` that tile the ``width x height`` region at ``(x0, y0)``."""
+        cols = max(1, round(width / cell_px))
+        rows = max(1, round(height / cell_px))
+        return CellGrid(x0, y0, width / cols, height / rows, cols, rows)
+
+    def cell_of(self, xy: NDArray[np.float32]) -> NDArray[np.int64]:
+        """Row-major cell number ``(n,)`` of ``(n, 2)`` positions (outside ones are clamped)."""
+        cx = np.clip((xy[:, 0] - self.origin_x) // self.cell_w, 0, self.cols - 1)
+        cy = np.clip((xy[:, 1] - self.origin_y) // self.cell_h, 0, self.rows - 1)
+        return (cy * self.cols + cx).astype(np.int64)
+
+
+def spread_over_grid(
+    cell: NDArray[np.int64], response: NDArray[np.float32], n_keep: int
+) -> NDArray[np.intp]:
+    """Indices of at most ``n_keep`` candidates, spread round-robin over their cells.
+
+    Args:
+        cell: ``(n,)`` non-negative cell number of each candidate.
+        response: ``(n,)`` corner strength, non-negative, compared after rounding to integers
+            (FAST scores are integers in ``[0, 255]``).
+        n_keep: how many to keep (all are kept when ``n <= n_keep``).
+
+    Returns:
+        ``(min(n, n_keep),)`` indices into the candidates, in the order they were chosen
+        (by rank inside their cell, then strongest first).
+    """
+    n = cell.shape[0]
+    if n == 0 or n_keep <= 0:
+        return np.zeros(0, dtype=np.intp)
+    r = np.rint(response).astype(np.int64)
+    r_span = int(r.max()) + 1
+    weak_first = r_span - 1 - r  # ascending = strongest first
+    by_cell = np.argsort(cell * r_span + weak_first)
+    cell_sorted = cell[by_cell]
+    first = np.ones(n, dtype=bool)
+    first[1:] = cell_sorted[1:] != cell_sorted[:-1]
+    start = np.flatnonzero(first)
+    counts = np.diff(np.append(start, n))
+    rank = np.empty(n, dtype=np.int64)
+    rank[by_cell] = np.arange(n) - np.repeat(start, counts)
+    if n > n_keep:
+        # Only candidates whose rank can make the cut need the second sort.
+        max_rank = int(np.searchsorted(np.cumsum(np.bincount(rank)), n_keep))
+        pool = np.flatnonzero(rank <= max_rank)
+    else:
+        pool = np.arange(n)
+    order = pool[np.argsort(rank[pool] * r_span + weak_first[pool], kind="stable")]
+    return order[:n_keep].astype(np.intp)
+
+
+def empty_cell_runs(
+    occupied: NDArray[np.bool_],
+) -> list[tuple[int, int, int]]:
+    """Horizontal runs of unoccupied cells in a ``(rows, cols)`` occupancy grid.
+
+    Returns ``(row, first_col, end_col)`` triples (``end_col`` exclusive), row-major.
+    """
+    rows, cols = occupied.shape
+    free = np.zeros((rows, cols + 2), dtype=np.int8)
+    free[:, 1:-1] = ~occupied
+    edges = np.diff(free, axis=1)
+    starts = np.argwhere(edges == 1)
+    ends = np.argwhere(edges == -1)
+    # argwhere is row-major, and in each row starts and ends alternate, so they pair up in order.
+    return [
+        (int(s[0]), int(s[1]), int(e[1]))
+        for s, e in zip(starts.tolist(), ends.tolist(), strict=True)
+    ]

@@ -1,0 +1,232 @@
+"""Stereo matching of ORB keypoints on a RECTIFIED pair (ORB-SLAM2's ``ComputeStereoMatches``).
+
+The images must be rectified: a point seen at row ``v`` in the left image is at the same row in
+the right one, at ``u_right = u_left - disparity`` with ``disparity = fx * b / depth >= 0``.
+
+Per left keypoint (all steps vectorised over keypoints):
+
+1. candidates: right keypoints whose row band ``y_r ± 2 * scale(octave_r)`` contains the left row,
+   with octave within one of the left's and ``u_right`` in ``[u_left - fx*b/z_min, u_left]``;
+2. the candidate with the smallest Hamming distance, kept if below ``max_hamming`` (75);
+3. sub-pixel refinement on the left keypoint's pyramid level: the 11x11 window around the left
+   keypoint is compared with right windows at ``-5..+5`` px around the match; a parabola through
+   the best cost and its two neighbours gives the sub-pixel offset; the best at the edge of the
+   search or an offset ``|Δ| > 1`` rejects the match;
+4. matches whose window distance exceeds ``1.5 * 1.4 * median`` (a robust sigma estimate) are
+   dropped;
+5. ``depth = fx * b / disparity``; a disparity that comes out ``<= 0`` after refinement is rejected
+   (ORB-SLAM2 clamps it to 0.01 px instead, i.e. a point at a huge depth).
+
+Where this departs from ORB-SLAM2, and why (measured on the rendered static_book and easy_dragon
+scenes, 752x480, noise sigma 1.5, against the renderer's true disparity, 3 frames each):
+
+* the window cost is the SSD of *zero-mean* windows (each window minus its mean), not the SAD of
+  windows minus their centre pixel: the centre pixel carries the full image noise into all 121
+  differences. Median disparity error: 0.40 px with ORB-SLAM2's cost, 0.12 px with zero-mean
+  SAD, 0.076 px with zero-mean SSD, whose parabola fit is also the natural one (SSD is quadratic
+  near its minimum); matches off by more than one level pixel: 2.3 % -> 1.1-2.1 %;
+* the outlier test of step 4 is applied to the RMS distance ``sqrt(SSD / 121)``, which scales like
+  a SAD, so ``1.5 * 1.4 * median`` keeps ORB-SLAM2's meaning (on the SSD itself it would reject
+  about 20 % more matches).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+from edge.features.hamming import hamming_indexed
+from edge.features.pyramid import ImagePyramid
+from edge.features.types import LEVEL_SCALE, Keypoints, StereoKeypoints
+from edge.types import RectifiedCamera
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class StereoMatchConfig:
+    """Stereo matching settings (defaults: ORB-SLAM2's)."""
+
+    #: Accept the best descriptor only if its distance is below this ((TH_HIGH + TH_LOW) / 2).
+    max_hamming: int = 75
+    #: Nearest depth searched, metres; None means one baseline (disparity up to ``fx``).
+    min_depth_m: float | None = None
+    #: Rows searched: ``±row_band * scale`` of the right keypoint's octave.
+    row_band: float = 2.0
+    #: Half size of the refinement window (5 gives 11x11).
+    window_half: int = 5
+    #: Half range of the refinement search, pixels of the level.
+    search_half: int = 5
+    #: Matches whose RMS window distance exceeds this times the median are dropped (1.5 * 1.4).
+    outlier_factor: float = 2.1
+
+
+def match_stereo(
+    left: Keypoints,
+    left_pyramid: ImagePyramid,
+    right: Keypoints,
+    right_pyramid: ImagePyramid,
+    camera: RectifiedCamera,
+    *,
+    config: StereoMatchConfig | None = None,
+) -> StereoKeypoints:
+    """Match ``left`` keypoints into the right image of a rectified pair.
+
+    Args:
+        left, right: keypoints of the left and right images (level-0 coordinates).
+        left_pyramid, right_pyramid: the pyramids they were extracted from (same sizes).
+        camera: the rectified stereo camera (``fx``, ``baseline_m``).
+        config: settings; ORB-SLAM2's by default.
+
+    Returns:
+        ``StereoKeypoints`` over ``left`` (same order), ``u_right`` and ``depth_m`` NaN where no
+        match passed every test.
+    """
+    cfg = config or StereoMatchConfig()
+    n = len(left)
+    u_right = np.full(n, np.nan, dtype=np.float32)
+    depth = np.full(n, np.nan, dtype=np.float32)
+    if n == 0 or len(right) == 0:
+        return StereoKeypoints(left=left, u_right=u_right, depth_m=depth)
+    min_depth = cfg.min_depth_m if cfg.min_depth_m is not None else camera.baseline_m
+    max_disp = camera.bf / min_depth
+
+    li, rj = _row_candidates(left, right, left_pyramid.levels[0].shape[0], cfg.row_band)
+    disp = left.xy[li, 0] - right.xy[rj, 0]
+    ok = (disp >= 0.0) & (disp <= max_disp) & (np.abs(left.octave[li] - right.octave[rj]) <= 1)
+    li, rj = li[ok], rj[ok]
+    if li.size == 0:
+        return StereoKeypoints(left=left, u_right=u_right, depth_m=depth)
+    dist = hamming_indexed(left.descriptors, li, right.descriptors, rj)
+    # Best candidate per left keypoint. Pairs come grouped by left keypoint (li is sorted), so a
+    # segmented minimum of (distance, right index) packed in one integer finds it in O(pairs).
+    starts = np.flatnonzero(np.concatenate(([True], li[1:] != li[:-1])))
+    packed = dist.astype(np.int64) << 32 | rj.astype(np.int64)
+    best = np.minimum.reduceat(packed, starts)
+    best_dist = best >> 32
+    keep = best_dist < cfg.max_hamming
+    li = li[starts][keep]
+    rj = (best[keep] & 0xFFFFFFFF).astype(np.intp)
+
+    u_ref, rms = _refine(left, li, right.xy[rj, 0], left_pyramid, right_pyramid, cfg=cfg)
+    good = np.isfinite(u_ref)
+    disp_ref = left.xy[li, 0] - u_ref
+    good &= (disp_ref > 0.0) & (disp_ref <= max_disp)
+    if good.any():
+        limit = cfg.outlier_factor * float(np.median(rms[good]))
+        good &= rms <= limit
+    li, u_ref, disp_ref = li[good], u_ref[good], disp_ref[good]
+    u_right[li] = u_ref
+    depth[li] = camera.bf / disp_ref
+    log.debug("stereo: %d of %d left keypoints matched", li.size, n)
+    return StereoKeypoints(left=left, u_right=u_right, depth_m=depth)
+
+
+def _row_candidates(
+    left: Keypoints, right: Keypoints, height: int, row_band: float
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """All ``(left, right)`` index pairs whose right row band covers the left keypoint's row."""
+    r = row_band * LEVEL_SCALE[right.octave]
+    y = right.xy[:, 1].astype(np.float64)
+    lo = np.clip(np.floor(y - r), 0, height - 1).astype(np.int64)
+    hi = np.clip(np.ceil(y + r), 0, height - 1).astype(np.int64)
+    span = hi - lo + 1
+    owner = np.repeat(np.arange(len(right)), span)
+    rows = np.repeat(lo, span) + (np.arange(owner.size) - np.repeat(np.cumsum(span) - span, span))
+    by_row = np.argsort(rows, kind="stable")
+    items = owner[by_row]
+    ptr = np.zeros(height + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=height), out=ptr[1:])
+
+    row_l = np.clip(np.rint(left.xy[:, 1]), 0, height - 1).astype(np.int64)
+    begin, count = ptr[row_l], ptr[row_l + 1] - ptr[row_l]
+    li = np.repeat(np.arange(len(left)), count)
+    within = np.arange(li.size) - np.repeat(np.cumsum(count) - count, count)
+    rj = items[np.repeat(begin, count) + within]
+    return li.astype(np.intp), rj.astype(np.intp)
+
+
+def _refine(
+    left: Keypoints,
+    li: NDArray[np.intp],
+    u_right0: NDArray[np.float32],
+    left_pyramid: ImagePyramid,
+    right_pyramid: ImagePyramid,
+    *,
+    cfg: StereoMatchConfig,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sub-pixel ``u_right`` (level 0, NaN if rejected) and RMS window distance, each ``(m,)``."""
+    w, span = cfg.window_half, cfg.search_half
+    k = 2 * w + 1
+    n_off = 2 * span + 1
+    m = li.size
+    u_out = np.full(m, np.nan, dtype=np.float64)
+    rms_out = np.full(m, np.inf, dtype=np.float64)
+    octave = left.octave[li]
+    for level in np.unique(octave).tolist():
+        sel = np.flatnonzero(octave == level)
+        img_l = left_pyramid.levels[level]
+        img_r = right_pyramid.levels[level]
+        sx, sy = left_pyramid.scale_x[level], left_pyramid.scale_y[level]
+        xy_l = left.xy[li[sel]].astype(np.float64)
+        ul = np.rint((xy_l[:, 0] + 0.5) / sx - 0.5).astype(np.int64)
+        vl = np.rint((xy_l[:, 1] + 0.5) / sy - 0.5).astype(np.int64)
+        ur0 = np.rint((u_right0[sel].astype(np.float64) + 0.5) / sx - 0.5).astype(np.int64)
+        h, wid = img_r.shape
+        inside = (
+            (vl - w >= 0) & (vl + w < h) & (ul - w >= 0) & (ul + w < wid)
+            & (ur0 - span - w >= 0) & (ur0 + span + w < wid)
+        )
+        sel, ul, vl, ur0 = sel[inside], ul[inside], vl[inside], ur0[inside]
+        if sel.size == 0:
+            continue
+        patch_l = sliding_window_view(img_l, (k, k))[vl - w, ul - w].astype(np.float32)
+        strip_r = sliding_window_view(img_r, (k, k + 2 * span))[vl - w, ur0 - span - w]
+        strip_r = strip_r.astype(np.float32)
+        cost = _zero_mean_ssd(patch_l, strip_r, n_off)  # (s, n_off)
+        best = np.argmin(cost, axis=1)
+        interior = (best > 0) & (best < n_off - 1)
+        rows = np.arange(sel.size)
+        bi = np.clip(best, 1, n_off - 2)
+        d1, d2, d3 = cost[rows, bi - 1], cost[rows, bi], cost[rows, bi + 1]
+        denom = 2.0 * (d1 + d3 - 2.0 * d2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            delta = np.where(denom > 0, (d1 - d3) / denom, np.inf)
+        ok = interior & (np.abs(delta) <= 1.0)
+        u_level = ur0 + (best - span) + delta
+        u_out[sel[ok]] = (u_level[ok] + 0.5) * sx - 0.5
+        rms_out[sel[ok]] = np.sqrt(cost[rows, best][ok] / (k * k))
+    return u_out, rms_out
+
+
+def _zero_mean_ssd(
+    patch_l: NDArray[np.float32], strip_r: NDArray[np.float32], n_off: int
+) -> NDArray[np.float64]:
+    """SSD of zero-mean windows: ``(s, k, k)`` left patches against ``n_off`` right shifts.
+
+    ``strip_r`` is ``(s, k, k + n_off - 1)``; window ``o`` is ``strip_r[:, :, o:o + k]``. With
+    ``L' = L - mean(L)`` and ``R'_o = R_o - mean(R_o)``:
+    ``SSD_o = sum L'^2 + sum R'_o^2 - 2 sum L' R_o`` (``sum L' = 0`` makes the cross term need no
+    mean of ``R_o``): a correlation, row by row, plus running sums for the right windows.
+    Returns ``(s, n_off)`` float64, non-negative.
+    """
+    s, k, _ = patch_l.shape
+    n = k * k
+    pl = patch_l - patch_l.reshape(s, n).mean(axis=1)[:, None, None]
+    cross = np.zeros((s, n_off), np.float32)
+    for r in range(k):  # row by row on strided views: no (s, n_off, k*k) copy
+        rows = sliding_window_view(strip_r[:, r, :], k, axis=1)  # (s, n_off, k)
+        cross += np.einsum("soc,sc->so", rows, pl[:, r, :])
+    col = strip_r.sum(axis=1)  # (s, k + n_off - 1), exact: integers below 2**24
+    col2 = np.einsum("srx,srx->sx", strip_r, strip_r)
+    zero = np.zeros((s, 1), np.float64)
+    c1 = np.concatenate([zero, np.cumsum(col, axis=1, dtype=np.float64)], axis=1)
+    c2 = np.concatenate([zero, np.cumsum(col2, axis=1, dtype=np.float64)], axis=1)
+    sum_r = c1[:, k : k + n_off] - c1[:, :n_off]
+    var_r = (c2[:, k : k + n_off] - c2[:, :n_off]) - sum_r * sum_r / n  # sum R'_o^2
+    ssd = np.einsum("src,src->s", pl, pl).astype(np.float64)[:, None] + var_r - 2.0 * cross
+    return np.maximum(ssd, 0.0)

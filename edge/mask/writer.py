@@ -1,0 +1,58 @@
+"""``--save-masks DIR``: write the mask used for each frame as ``DIR/<t_ns>.png`` (0 / 255).
+
+Each file is written to a temporary name in the same folder and renamed into place, so an
+interrupted run never leaves a torn PNG; the folder is then directly usable as ``--mask DIR``.
+A frame processed without a mask (``--mask none``) gets an all-zero mask.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from edge.errors import InputError
+from edge.types import BoolMask
+
+log = logging.getLogger(__name__)
+
+
+class MaskWriter:
+    """Writes ``<t_ns>.png`` masks into ``folder`` (created if needed).
+
+    Raises:
+        InputError: the folder cannot be created or a file cannot be written.
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(self.folder, f"cannot create the mask folder: {e.strerror}") from e
+        self.written = 0
+
+    def write(self, t_ns: int, mask: BoolMask | None, shape: tuple[int, int]) -> Path:
+        """Write the mask of frame ``t_ns``; ``None`` writes zeros of ``shape`` ``(h, w)``."""
+        if mask is None:
+            img = np.zeros(shape, dtype=np.uint8)
+        else:
+            if mask.shape != tuple(shape):
+                raise ValueError(f"mask {mask.shape} does not match the image {shape}")
+            img = np.where(mask, np.uint8(255), np.uint8(0))
+        ok, data = cv2.imencode(".png", img)
+        if not ok:
+            raise InputError(self.folder, f"could not encode the mask of t_ns {t_ns}")
+        final = self.folder / f"{t_ns}.png"
+        tmp = self.folder / f".{t_ns}.png.tmp"
+        try:
+            with open(tmp, "wb") as f:
+                f.write(data.tobytes())
+            os.replace(tmp, final)
+        except OSError as e:
+            raise InputError(final, f"cannot write the mask: {e.strerror}") from e
+        self.written += 1
+        return final

@@ -1,0 +1,95 @@
+"""Stereo matching on synthetic rectified pairs whose disparity is known at every pixel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from edge.features.frontend import StereoFrontend
+from edge.features.orb import OrbExtractor
+from edge.features.stereo_match import StereoMatchConfig, match_stereo
+from edge.features.types import LEVEL_SCALE, Keypoints, StereoKeypoints
+from tests.edge.features.synthetic import camera, plane_pair
+
+CAM = camera()
+
+
+def _match(
+    disparity: tuple[float, float, float], config: StereoMatchConfig | None = None
+) -> StereoKeypoints:
+    left, right = plane_pair(480, 752, disparity, seed=7)
+    kl, pl = OrbExtractor().extract(left)
+    kr, pr = OrbExtractor().extract(right)
+    return match_stereo(kl, pl, kr, pr, CAM, config=config)
+
+
+def _errors(sk: StereoKeypoints, disparity: tuple[float, float, float]) -> np.ndarray:
+    a, b, c = disparity
+    m = sk.matched
+    xy = sk.left.xy[m].astype(np.float64)
+    truth = a * xy[:, 0] + b * xy[:, 1] + c
+    return (xy[:, 0] - sk.u_right[m]) - truth
+
+
+@pytest.mark.parametrize("d", [17.0, 23.4, 40.75])
+def test_fronto_parallel_plane_gives_its_disparity_and_depth(d: float) -> None:
+    sk = _match((0.0, 0.0, d))
+    err = _errors(sk, (0.0, 0.0, d))
+    octave = sk.left.octave[sk.matched]
+    assert sk.matched.mean() >= 0.6
+    assert abs(np.median(err)) < 0.05  # unbiased
+    assert np.median(np.abs(err)) < 0.2
+    assert np.median(np.abs(err[octave == 0])) < 0.15
+    wrong = np.abs(err) > LEVEL_SCALE[octave]  # more than one pixel of the keypoint's level
+    assert wrong.mean() < 0.03
+    depth = sk.depth_m[sk.matched]
+    true_depth = CAM.bf / d
+    assert np.median(np.abs(depth - true_depth)) < 0.01 * true_depth
+    assert np.allclose(depth, CAM.bf / (sk.left.xy[sk.matched, 0] - sk.u_right[sk.matched]))
+
+
+def test_slanted_plane_gives_its_varying_disparity() -> None:
+    plane = (0.03, 0.02, 8.0)  # disparity 8 px top-left to about 40 px bottom-right
+    sk = _match(plane)
+    err = _errors(sk, plane)
+    octave = sk.left.octave[sk.matched]
+    assert sk.matched.mean() >= 0.5
+    assert np.median(np.abs(err)) < 0.25
+    assert (np.abs(err) > LEVEL_SCALE[octave]).mean() < 0.03
+
+
+def test_unmatched_keypoints_are_nan_and_inputs_are_kept() -> None:
+    sk = _match((0.0, 0.0, 23.4))
+    assert len(sk) == len(sk.left) == 1200
+    assert np.array_equal(np.isnan(sk.u_right), np.isnan(sk.depth_m))
+    assert np.all(sk.u_right[sk.matched] <= sk.left.xy[sk.matched, 0])
+    assert (~sk.matched).sum() > 0  # keypoints near the left border have no match in view
+
+
+def test_matches_beyond_the_nearest_depth_are_not_searched() -> None:
+    # Disparity 40 px is 1.37 m; searching only beyond 2 m (disparity < 27.5 px) finds
+    # no true match, and whatever it matches is far from the truth or absent.
+    sk = _match((0.0, 0.0, 40.0), StereoMatchConfig(min_depth_m=2.0))
+    assert np.all(sk.depth_m[sk.matched] >= 2.0 - 1e-3)
+    assert sk.matched.mean() < 0.05
+
+
+def test_no_right_keypoints_means_no_matches() -> None:
+    left, _ = plane_pair(480, 752, (0.0, 0.0, 10.0))
+    kl, pl = OrbExtractor().extract(left)
+    sk = match_stereo(kl, pl, Keypoints.empty(), pl, CAM)
+    assert not sk.matched.any()
+
+
+def test_frontend_threads_give_the_same_result_as_serial_and_drop_dynamic_pixels() -> None:
+    left, right = plane_pair(480, 752, (0.0, 0.0, 23.4), seed=7)
+    dynamic = np.zeros(left.shape, dtype=bool)
+    dynamic[100:300, 200:500] = True
+    with StereoFrontend(CAM, parallel=True) as par, StereoFrontend(CAM, parallel=False) as ser:
+        a = par.process(left, right, dynamic)
+        b = ser.process(left, right, dynamic)
+    assert np.array_equal(a.stereo.left.xy, b.stereo.left.xy)
+    assert np.array_equal(a.stereo.u_right, b.stereo.u_right, equal_nan=True)
+    xy = np.rint(a.stereo.left.xy).astype(int)
+    assert not dynamic[xy[:, 1], xy[:, 0]].any()
+    assert a.timings.extract_ms > 0 and a.timings.match_ms > 0
