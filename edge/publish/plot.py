@@ -1,0 +1,49 @@
+"""A top-down picture of received trajectories (the x-z plane of the world frame)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from edge.errors import InputError
+
+
+def write_topdown_plot(
+    tracks: Mapping[str, Sequence[tuple[float, float, float]]], path: str | Path, title: str = ""
+) -> Path:
+    """Draw each device's positions ``(x, y, z)`` as a line in the x-z plane; write a PNG.
+
+    The world frame is the first camera frame (x right, y down, z forward), so the x-z plane is
+    the ground seen from above. Written to a temporary file and renamed, so an interrupted run
+    never leaves half a picture. Raises InputError if the folder does not exist.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(path)
+    if not out.parent.is_dir():
+        raise InputError(out, "folder for the plot does not exist")
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=100)
+    for device, pts in sorted(tracks.items()):
+        if not pts:
+            continue
+        xs = [p[0] for p in pts]
+        zs = [p[2] for p in pts]
+        ax.plot(xs, zs, "-", lw=1.5, label=f"{device} ({len(pts)} poses)")
+        ax.plot(xs[0], zs[0], "o", color="green")
+        ax.plot(xs[-1], zs[-1], "s", color="red")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m] (forward)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(title or "trajectories seen by edge-slam listen (start o, end s)")
+    if tracks:
+        ax.legend(loc="best", fontsize=8)
+    tmp = out.with_name(out.name + ".part")
+    fig.savefig(tmp, format="png")
+    plt.close(fig)
+    os.replace(tmp, out)
+    return out
