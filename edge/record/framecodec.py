@@ -20,8 +20,13 @@ from numpy.typing import NDArray
 from edge.types import GrayImage
 
 ENCODINGS = ("jpeg", "png", "gray8", "yuyv")
-PNG_PARAMS = (cv2.IMWRITE_PNG_COMPRESSION, 1,
-              cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE)
+MASK_PNG_PARAMS = (cv2.IMWRITE_PNG_BILEVEL, 1, cv2.IMWRITE_PNG_COMPRESSION, 9)
+PNG_PARAMS = (
+    cv2.IMWRITE_PNG_COMPRESSION,
+    1,
+    cv2.IMWRITE_PNG_STRATEGY,
+    cv2.IMWRITE_PNG_STRATEGY_RLE,
+)
 
 
 class FrameCodecError(ValueError):
@@ -37,12 +42,15 @@ def side_by_side(left: GrayImage, right: GrayImage) -> GrayImage:
     return np.hstack((left, right))
 
 
-def encode_stereo(left: GrayImage, right: GrayImage, encoding: str,
-                  jpeg_quality: int = 90) -> bytes:
+def encode_stereo(
+    left: GrayImage, right: GrayImage, encoding: str, jpeg_quality: int = 90
+) -> bytes:
     """One record's bytes for the pair ``left``/``right`` (uint8 ``(h, w)`` each)."""
     sbs = side_by_side(left, right)
     if encoding == "jpeg":
-        ok, buf = cv2.imencode(".jpg", sbs, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+        ok, buf = cv2.imencode(
+            ".jpg", sbs, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality), cv2.IMWRITE_JPEG_OPTIMIZE, 1]
+        )
     elif encoding == "png":
         ok, buf = cv2.imencode(".png", sbs, list(PNG_PARAMS))
     elif encoding == "gray8":
@@ -68,8 +76,9 @@ def record_size(encoding: str, width: int, height: int) -> int | None:
     return None
 
 
-def decode_stereo(data: bytes | NDArray[np.uint8], encoding: str, width: int,
-                  height: int) -> tuple[GrayImage, GrayImage]:
+def decode_stereo(
+    data: bytes | NDArray[np.uint8], encoding: str, width: int, height: int
+) -> tuple[GrayImage, GrayImage]:
     """``(left, right)``, each C-contiguous uint8 ``(height, width)``, from one record.
 
     ``data`` may be a zero-copy view (e.g. ``np.frombuffer`` on a memory map). Raises
@@ -97,9 +106,9 @@ def decode_stereo(data: bytes | NDArray[np.uint8], encoding: str, width: int,
 
 
 def encode_mask(mask: NDArray[np.bool_]) -> bytes:
-    """PNG record (0 / 255) of a boolean mask ``(h, w)``."""
+    """1-bit PNG record of a boolean mask ``(h, w)``; it decodes to 0 / 255 grey."""
     img = np.where(mask, np.uint8(255), np.uint8(0)).astype(np.uint8)
-    ok, buf = cv2.imencode(".png", img, list(PNG_PARAMS))
+    ok, buf = cv2.imencode(".png", img, list(MASK_PNG_PARAMS))
     if not ok:
         raise ValueError(f"OpenCV could not encode a {img.shape} mask")
     return bytes(buf.tobytes())
