@@ -6,6 +6,12 @@ GIL in FAST, resize, blur and descriptor computation, so on two cores the two ex
 removes left keypoints on dynamic pixels *before* the per-level quotas are filled (so the target
 count is met from static pixels, and before stereo matching), then matches left to right.
 Inputs must be rectified.
+
+The overlap is partial: about a third to a half of an extraction holds the GIL (OpenCV builds a
+Python ``KeyPoint`` object per FAST corner and per described keypoint, and the glue between the
+calls is Python), so on two cores the pair costs roughly 0.75x (752x480) to 0.95x (1280x720) of
+extracting both images one after the other (``python -m bench.frontend_speed``). Per-thread CPU,
+not this wall time, is what the rest of the pipeline competes with.
 """
 
 from __future__ import annotations

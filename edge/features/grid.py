@@ -6,9 +6,8 @@ cell by response (rank 0 = strongest); candidates are then taken by increasing r
 within a rank, until the quota is filled: first the best corner of every cell, then the second best
 of every cell, and so on. Which candidates exist per cell (high FAST threshold, low one where a
 cell has nothing) is decided by the caller, :mod:`edge.features.orb`.
-
-Also: :func:`empty_cell_runs`, the horizontal runs of cells without a candidate, where the caller
-runs its low-threshold FAST fallback.
+:func:`spread_over_grid_groups` does the same for all pyramid levels in one pass, each level with
+its own quota.
 """
 
 from __future__ import annotations
@@ -57,15 +56,39 @@ def spread_over_grid(
 
     Returns:
         ``(min(n, n_keep),)`` indices into the candidates, in the order they were chosen
-        (by rank inside their cell, then strongest first).
+        (by rank inside their cell, then strongest first; ties by index).
+    """
+    group = np.zeros(cell.shape[0], dtype=np.int64)
+    return spread_over_grid_groups(cell, group, response, np.array([max(0, n_keep)]))
+
+
+def spread_over_grid_groups(
+    cell: NDArray[np.int64],
+    group: NDArray[np.int64],
+    response: NDArray[np.float32],
+    n_keep: NDArray[np.int64],
+) -> NDArray[np.intp]:
+    """:func:`spread_over_grid` for several groups (pyramid levels) in one vectorised pass.
+
+    Args:
+        cell: ``(n,)`` non-negative cell number, unique across groups (a cell belongs to one
+            group: number the cells of group ``g`` after those of group ``g - 1``).
+        group: ``(n,)`` group of each candidate, ``0 <= group < len(n_keep)``.
+        response: ``(n,)`` corner strength, as for :func:`spread_over_grid`.
+        n_keep: ``(n_groups,)`` how many to keep in each group.
+
+    Returns:
+        Indices into the candidates: group by group (ascending), and inside a group the first
+        ``n_keep[g]`` in round-robin order, exactly what :func:`spread_over_grid` gives on that
+        group's candidates alone.
     """
     n = cell.shape[0]
-    if n == 0 or n_keep <= 0:
+    if n == 0:
         return np.zeros(0, dtype=np.intp)
     r = np.rint(response).astype(np.int64)
     r_span = int(r.max()) + 1
     weak_first = r_span - 1 - r  # ascending = strongest first
-    by_cell = np.argsort(cell * r_span + weak_first)
+    by_cell = np.argsort(cell * r_span + weak_first, kind="stable")
     cell_sorted = cell[by_cell]
     first = np.ones(n, dtype=bool)
     first[1:] = cell_sorted[1:] != cell_sorted[:-1]
@@ -73,31 +96,9 @@ def spread_over_grid(
     counts = np.diff(np.append(start, n))
     rank = np.empty(n, dtype=np.int64)
     rank[by_cell] = np.arange(n) - np.repeat(start, counts)
-    if n > n_keep:
-        # Only candidates whose rank can make the cut need the second sort.
-        max_rank = int(np.searchsorted(np.cumsum(np.bincount(rank)), n_keep))
-        pool = np.flatnonzero(rank <= max_rank)
-    else:
-        pool = np.arange(n)
-    order = pool[np.argsort(rank[pool] * r_span + weak_first[pool], kind="stable")]
-    return order[:n_keep].astype(np.intp)
-
-
-def empty_cell_runs(
-    occupied: NDArray[np.bool_],
-) -> list[tuple[int, int, int]]:
-    """Horizontal runs of unoccupied cells in a ``(rows, cols)`` occupancy grid.
-
-    Returns ``(row, first_col, end_col)`` triples (``end_col`` exclusive), row-major.
-    """
-    rows, cols = occupied.shape
-    free = np.zeros((rows, cols + 2), dtype=np.int8)
-    free[:, 1:-1] = ~occupied
-    edges = np.diff(free, axis=1)
-    starts = np.argwhere(edges == 1)
-    ends = np.argwhere(edges == -1)
-    # argwhere is row-major, and in each row starts and ends alternate, so they pair up in order.
-    return [
-        (int(s[0]), int(s[1]), int(e[1]))
-        for s, e in zip(starts.tolist(), ends.tolist(), strict=True)
-    ]
+    rank_span = int(rank.max()) + 1
+    order = np.argsort((group * rank_span + rank) * r_span + weak_first, kind="stable")
+    g_sorted = group[order]
+    group_start = np.searchsorted(g_sorted, np.arange(n_keep.shape[0]))
+    position = np.arange(n) - group_start[g_sorted]
+    return order[position < n_keep[g_sorted]].astype(np.intp)

@@ -3,22 +3,28 @@
 Per image:
 
 1. an 8-level pyramid, scale 1.2 (:mod:`edge.features.pyramid`);
-2. per level, ``cv2.FAST`` (non-max suppressed) at the high threshold (20) over the level's
-   interior (at least ``EDGE_PX`` = 19 px from the border, so the descriptor patch fits), then at
-   the low threshold (7) only in the ~30 px cells where nothing was found (ORB-SLAM2's fallback:
-   one call per horizontal run of empty cells, or one call over the whole level when there are
-   many runs, keeping only what falls in empty cells);
+2. per level, ONE ``cv2.FAST`` call (non-max suppressed) at the low threshold (7) over the
+   level's interior (at least ``EDGE_PX`` = 19 px from the border, so the descriptor patch fits).
+   FAST's score does not depend on the threshold, and a corner scoring >= 20 is only ever
+   suppressed by a stronger one, so the corners scoring >= 20 are exactly what FAST at the high
+   threshold (20) finds. ORB-SLAM2's rule, "high threshold per ~30 px cell, the low one in cells
+   where nothing was found", is then one vectorised filter over all levels: a weak corner is kept
+   only in a cell without a strong one;
 3. per level, a quota of keypoints (a geometric series over levels, as ORB-SLAM2 does) spread over
-   the cells, round-robin, strongest first (:func:`edge.features.grid.spread_over_grid`); what a
-   level cannot fill passes on to the next one, so a fine texture that has no corners at full
-   resolution still yields the target count;
+   the cells, round-robin, strongest first (:func:`edge.features.grid.spread_over_grid_groups`,
+   all levels in one pass); what a level cannot fill passes on to the next one, so a fine texture
+   that has no corners at full resolution still yields the target count;
 4. orientation by intensity centroid over a disc of radius 15 on the level image (vectorised);
 5. rBRIEF descriptors by OpenCV's ORB (``cv2.ORB.compute``) on the level image, which OpenCV blurs
    with a 7x7 Gaussian (sigma 2), as ORB-SLAM2 does.
 
+Cost per 752x480 image (one core, ~1200 keypoints): the FAST scans, OpenCV's blur + descriptors
+and the pyramid are most of it; the Python around them is a fixed handful of calls per level.
+``python -m bench.frontend_speed`` measures it.
+
 Coordinates are returned in level 0 with the exact pyramid mapping (see ``pyramid.py``).
 OpenCV releases the GIL in FAST, resize and compute, so two extractors (left and right images) can
-run in two threads; see :mod:`edge.features.stereo_extract`.
+run in two threads; see :mod:`edge.features.frontend`.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from edge.features.grid import CellGrid, empty_cell_runs, spread_over_grid
+from edge.features.grid import CellGrid, spread_over_grid_groups
 from edge.features.orientation import HALF_PATCH, intensity_centroid_angle
 from edge.features.pyramid import ImagePyramid, build_pyramid
 from edge.features.types import DESCRIPTOR_BYTES, N_LEVELS, SCALE_FACTOR, Keypoints
@@ -86,8 +92,8 @@ class OrbConfig:
 class OrbExtractor:
     """Detects grid-spread ORB keypoints on one image at a time.
 
-    Not safe to share between threads (it owns OpenCV detector objects and remembers, per level,
-    which FAST strategy suited the previous image); use one per thread and per image stream.
+    Not safe to share between threads (it owns OpenCV detector objects); use one per thread and
+    per image stream.
     """
 
     def __init__(self, config: OrbConfig | None = None) -> None:
@@ -95,13 +101,11 @@ class OrbExtractor:
         c = self.config
         if c.fast_low > c.fast_high:
             raise ValueError("OrbConfig: fast_low must not exceed fast_high")
-        self._fast_high = cv2.FastFeatureDetector.create(c.fast_high, True)
         self._fast_low = cv2.FastFeatureDetector.create(c.fast_low, True)
         self._orb = cv2.ORB.create(
             nfeatures=1, scaleFactor=c.scale_factor, nlevels=1, edgeThreshold=EDGE_PX,
             firstLevel=0, WTA_K=2, patchSize=2 * HALF_PATCH + 1,
         )
-        self._many_gaps: dict[int, bool] = {}  # per level, from the previous image
 
     def extract(
         self, image: GrayImage, exclude: BoolMask | None = None
@@ -119,122 +123,142 @@ class OrbExtractor:
         pyramid = build_pyramid(image, c.n_levels, c.scale_factor)
         n_total = c.n_features if c.n_features is not None else features_for_size(w, h)
         quotas = level_quotas(n_total, c.n_levels, c.scale_factor)
-        parts: list[Keypoints] = []
-        carry = 0  # what a level could not fill passes on to the next (coarser) one
-        for level, img in enumerate(pyramid.levels):
-            want = int(quotas[level]) + carry
-            kp = self._extract_level(pyramid, level, img, want, exclude)
-            carry = want - len(kp)
-            if len(kp):
-                parts.append(kp)
-        if not parts:
+        cand = self._candidates(pyramid)
+        if cand is None:
             return Keypoints.empty(), pyramid
-        return _concat(parts), pyramid
-
-    def _extract_level(
-        self,
-        pyramid: ImagePyramid,
-        level: int,
-        img: GrayImage,
-        quota: int,
-        exclude: BoolMask | None,
-    ) -> Keypoints:
-        c = self.config
-        lh, lw = img.shape
-        if quota <= 0 or lh <= 2 * EDGE_PX + 1 or lw <= 2 * EDGE_PX + 1:
-            return Keypoints.empty()
-        grid = CellGrid.covering(EDGE_PX, EDGE_PX, lw - 2 * EDGE_PX, lh - 2 * EDGE_PX, c.cell_px)
-        cv_kps, xy, resp = self._candidates(img, level, grid)
-        if not cv_kps:
-            return Keypoints.empty()
-        keep = np.arange(len(cv_kps))
+        cv_kps, xy, resp, level, cell = cand
+        keep: NDArray[np.intp] | None = None
         if exclude is not None:
-            keep = np.flatnonzero(~dynamic_at(pyramid.to_level0(xy, level), exclude))
-            xy, resp = xy[keep], resp[keep]
-        chosen = spread_over_grid(grid.cell_of(xy), resp, quota)
-        xy, resp = xy[chosen], resp[chosen]
-        angle = intensity_centroid_angle(
-            img, np.rint(xy[:, 0]).astype(np.intp), np.rint(xy[:, 1]).astype(np.intp)
-        )
-        # Reuse FAST's keypoint objects (octave 0 already): cheaper than building new ones.
-        selected = [cv_kps[i] for i in keep[chosen].tolist()]
-        for k, x, y, a in zip(
-            selected, xy[:, 0].tolist(), xy[:, 1].tolist(), angle.tolist(), strict=True
-        ):
-            k.pt = (x, y)
-            k.angle = a
-        out_kps, desc = self._orb.compute(img, selected)
-        if desc is None or len(out_kps) == 0:
-            return Keypoints.empty()
-        if len(out_kps) != len(selected):  # not expected (all are EDGE_PX inside): realign
-            kept = _same_positions(out_kps, xy)
-            log.debug("level %d: ORB dropped %d keypoints", level, len(selected) - len(kept))
-            xy, resp, angle = xy[kept], resp[kept], angle[kept]
-        return Keypoints(
-            xy=pyramid.to_level0(xy, level),
-            octave=np.full(len(xy), level, np.int32),
-            angle=angle,
-            response=resp,
-            descriptors=np.ascontiguousarray(desc, dtype=np.uint8).reshape(-1, DESCRIPTOR_BYTES),
-        )
+            xy0 = _to_level0(pyramid, xy, level)
+            keep = np.flatnonzero(~dynamic_at(xy0, exclude))
+            xy, resp, level, cell = xy[keep], resp[keep], level[keep], cell[keep]
+        wants = _wants_with_carry(quotas, np.bincount(level, minlength=c.n_levels))
+        chosen = spread_over_grid_groups(cell, level, resp, wants)
+        if chosen.size == 0:
+            return Keypoints.empty(), pyramid
+        src = chosen if keep is None else keep[chosen]
+        xy, resp, level = xy[chosen], resp[chosen], level[chosen]
+        return self._describe(pyramid, [cv_kps[i] for i in src.tolist()], xy, resp, level), pyramid
 
     def _candidates(
-        self, img: GrayImage, level: int, grid: CellGrid
-    ) -> tuple[list[cv2.KeyPoint], NDArray[np.float32], NDArray[np.float32]]:
-        """FAST corners of one level: high threshold everywhere, low one in cells left empty.
+        self, pyramid: ImagePyramid
+    ) -> tuple[list[cv2.KeyPoint], NDArray[np.float32], NDArray[np.float32],
+               NDArray[np.int64], NDArray[np.int64]] | None:
+        """FAST corners of all levels: strong ones everywhere, weak ones in cells without one.
 
-        Two ways to the same candidates, chosen per level from the previous image (frames of
-        a stream look alike): when few cells lack a strong corner, FAST at the high threshold
-        over the level plus FAST at the low one per run of empty cells; when many do, a single
-        low-threshold pass whose weak corners are kept only in cells without a strong one.
-
-        Returns the OpenCV keypoints (positions relative to the ROI they were found in; do not
-        use them), their level positions ``(n, 2)`` float32 and FAST scores ``(n,)`` float32.
+        Returns ``None`` when there is none, else the OpenCV keypoints (positions relative to the
+        level's interior: do not use them), their level positions ``(n, 2)`` float32, FAST
+        scores ``(n,)`` float32, level ``(n,)`` int64 and cell ``(n,)`` int64 (numbered across
+        levels, level by level).
         """
-        lh, lw = img.shape
+        c = self.config
         pad = 3  # FAST keeps this many pixels off the edge of the image it is given
-        x0, y0 = EDGE_PX - pad, EDGE_PX - pad
-        interior = img[y0 : lh - y0, x0 : lw - x0]
-        many_gaps_before = self._many_gaps.get(level, False)
-        if many_gaps_before:
-            found = list(self._fast_low.detect(interior))
-            xy = _points(found, x0, y0)
-            resp = _responses(found)
-            cells = grid.cell_of(xy)
-            strong = resp >= self.config.fast_high
-            occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
-            occupied[cells[strong]] = True
-            self._many_gaps[level] = self._has_many_gaps(occupied, grid)
-            use = np.flatnonzero(strong | ~occupied[cells])
-            if use.size < len(found):
-                found = [found[i] for i in use.tolist()]
-                xy, resp = xy[use], resp[use]
-            return found, xy, resp
+        kps: list[cv2.KeyPoint] = []
+        xys: list[NDArray[np.float32]] = []
+        levels: list[NDArray[np.int64]] = []
+        cells: list[NDArray[np.int64]] = []
+        n_cells = 0
+        for lvl, img in enumerate(pyramid.levels):
+            lh, lw = img.shape
+            if lh <= 2 * EDGE_PX + 1 or lw <= 2 * EDGE_PX + 1:
+                continue
+            o = EDGE_PX - pad
+            found = self._fast_low.detect(img[o : lh - o, o : lw - o])
+            grid = CellGrid.covering(EDGE_PX, EDGE_PX, lw - 2 * EDGE_PX, lh - 2 * EDGE_PX,
+                                     c.cell_px)
+            if found:
+                xy = _points(found, o, o)
+                kps.extend(found)
+                xys.append(xy)
+                levels.append(np.full(len(found), lvl, dtype=np.int64))
+                cells.append(grid.cell_of(xy) + n_cells)
+            n_cells += grid.rows * grid.cols
+        if not kps:
+            return None
+        xy_all = np.concatenate(xys)
+        resp = _responses(kps)
+        cell = np.concatenate(cells)
+        strong = resp >= c.fast_high
+        occupied = np.zeros(n_cells, dtype=bool)
+        occupied[cell[strong]] = True
+        use = np.flatnonzero(strong | ~occupied[cell])
+        level = np.concatenate(levels)
+        if use.size < len(kps):
+            kps = [kps[i] for i in use.tolist()]
+            xy_all, resp, level, cell = xy_all[use], resp[use], level[use], cell[use]
+        return kps, xy_all, resp, level, cell
 
-        strong_kps = self._fast_high.detect(interior)
-        strong_xy = _points(strong_kps, x0, y0)
-        occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
-        occupied[grid.cell_of(strong_xy)] = True
-        self._many_gaps[level] = self._has_many_gaps(occupied, grid)
-        parts: list[Sequence[cv2.KeyPoint]] = [strong_kps]
-        xys = [strong_xy]
-        for row, c0, c1 in empty_cell_runs(occupied.reshape(grid.rows, grid.cols)):
-            rx0 = max(x0, int(np.floor(grid.origin_x + c0 * grid.cell_w)) - pad)
-            rx1 = min(lw - x0, int(np.ceil(grid.origin_x + c1 * grid.cell_w)) + pad)
-            ry0 = max(y0, int(np.floor(grid.origin_y + row * grid.cell_h)) - pad)
-            ry1 = min(lh - y0, int(np.ceil(grid.origin_y + (row + 1) * grid.cell_h)) + pad)
-            weak = self._fast_low.detect(img[ry0:ry1, rx0:rx1])
-            if weak:
-                parts.append(weak)
-                xys.append(_points(weak, rx0, ry0))
-        cv_kps = [k for part in parts for k in part]
-        return cv_kps, np.concatenate(xys), _responses(cv_kps)
+    def _describe(
+        self,
+        pyramid: ImagePyramid,
+        selected: list[cv2.KeyPoint],
+        xy: NDArray[np.float32],
+        resp: NDArray[np.float32],
+        level: NDArray[np.int64],
+    ) -> Keypoints:
+        """Orientation and descriptors of the chosen candidates (grouped by level, ascending)."""
+        xi = np.rint(xy[:, 0]).astype(np.intp)
+        yi = np.rint(xy[:, 1]).astype(np.intp)
+        bounds = np.searchsorted(level, np.arange(self.config.n_levels + 1))
+        angle = np.empty(len(selected), dtype=np.float32)
+        for lvl in np.unique(level).tolist():
+            a, b = int(bounds[lvl]), int(bounds[lvl + 1])
+            angle[a:b] = intensity_centroid_angle(pyramid.levels[lvl], xi[a:b], yi[a:b])
+        # Reuse FAST's keypoint objects (octave 0 already): cheaper than building new ones.
+        for k, x, y, ang in zip(selected, xy[:, 0].tolist(), xy[:, 1].tolist(),
+                                angle.tolist(), strict=True):
+            k.pt = (x, y)
+            k.angle = ang
+        parts: list[NDArray[np.uint8]] = []
+        kept: list[NDArray[np.intp]] = []
+        for lvl in np.unique(level).tolist():
+            a, b = int(bounds[lvl]), int(bounds[lvl + 1])
+            out_kps, desc = self._orb.compute(pyramid.levels[lvl], selected[a:b])
+            if desc is None or len(out_kps) == 0:
+                continue
+            idx = np.arange(a, b)
+            if len(out_kps) != b - a:  # not expected (all are EDGE_PX inside): realign
+                idx = a + _same_positions(out_kps, xy[a:b])
+                log.debug("level %d: ORB dropped %d keypoints", lvl, b - a - idx.size)
+            parts.append(np.asarray(desc, dtype=np.uint8).reshape(-1, DESCRIPTOR_BYTES))
+            kept.append(idx)
+        if not parts:
+            return Keypoints.empty()
+        sel = np.concatenate(kept)
+        if sel.size == len(selected):
+            sel_xy, sel_level, sel_angle, sel_resp = xy, level, angle, resp
+        else:
+            sel_xy, sel_level, sel_angle, sel_resp = xy[sel], level[sel], angle[sel], resp[sel]
+        return Keypoints(
+            xy=_to_level0(pyramid, sel_xy, sel_level),
+            octave=sel_level.astype(np.int32),
+            angle=sel_angle,
+            response=sel_resp,
+            descriptors=np.concatenate(parts),
+        )
 
-    @staticmethod
-    def _has_many_gaps(occupied: NDArray[np.bool_], grid: CellGrid) -> bool:
-        """True when per-run FAST calls would outnumber about half the grid rows."""
-        runs = empty_cell_runs(occupied.reshape(grid.rows, grid.cols))
-        return len(runs) > grid.rows // 2 + 1
+
+def _wants_with_carry(
+    quotas: NDArray[np.int64], available: NDArray[np.int64]
+) -> NDArray[np.int64]:
+    """Keypoints to take per level: its quota plus what the finer levels could not fill."""
+    wants = np.zeros_like(quotas)
+    carry = 0
+    for lvl in range(quotas.shape[0]):
+        want = int(quotas[lvl]) + carry
+        wants[lvl] = want
+        carry = want - min(want, int(available[lvl]))
+    return wants
+
+
+def _to_level0(
+    pyramid: ImagePyramid, xy: NDArray[np.float32], level: NDArray[np.int64]
+) -> NDArray[np.float32]:
+    """Level positions ``(n, 2)`` of points on levels ``(n,)`` mapped to level 0 (float32)."""
+    out = np.empty(xy.shape, dtype=np.float32)
+    out[:, 0] = (xy[:, 0] + 0.5) * pyramid.scale_x[level] - 0.5
+    out[:, 1] = (xy[:, 1] + 0.5) * pyramid.scale_y[level] - 0.5
+    return out
 
 
 def _responses(kps: Sequence[cv2.KeyPoint]) -> NDArray[np.float32]:
@@ -259,12 +283,3 @@ def _points(kps: Sequence[cv2.KeyPoint], dx: int, dy: int) -> NDArray[np.float32
     xy[:, 1] += dy
     return xy
 
-
-def _concat(parts: list[Keypoints]) -> Keypoints:
-    return Keypoints(
-        xy=np.concatenate([p.xy for p in parts]),
-        octave=np.concatenate([p.octave for p in parts]),
-        angle=np.concatenate([p.angle for p in parts]),
-        response=np.concatenate([p.response for p in parts]),
-        descriptors=np.concatenate([p.descriptors for p in parts]),
-    )

@@ -9,7 +9,7 @@ disc of radius 15 around it: ``atan2(m01, m10)`` with ``m10 = sum u * I``, ``m01
 from __future__ import annotations
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
 from edge.types import GrayImage
@@ -18,16 +18,16 @@ from edge.types import GrayImage
 HALF_PATCH = 15
 
 
-def _disc_weights(radius: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Flattened ``u`` and ``v`` weights of the centroid disc, each ``((2r+1)**2,)`` float32."""
+def _disc_weights(radius: int) -> NDArray[np.float32]:
+    """``((2r+1)**2, 2)`` float32: the flattened ``u`` and ``v`` weights of the centroid disc."""
     v, u = np.mgrid[-radius : radius + 1, -radius : radius + 1]
     inside = (u * u + v * v) <= radius * radius + radius  # the usual "integer circle"
     wu = np.where(inside, u, 0).astype(np.float32).ravel()
     wv = np.where(inside, v, 0).astype(np.float32).ravel()
-    return wu, wv
+    return np.stack([wu, wv], axis=1)
 
 
-_WU, _WV = _disc_weights(HALF_PATCH)
+_WEIGHTS = _disc_weights(HALF_PATCH)
 
 
 def intensity_centroid_angle(
@@ -41,10 +41,11 @@ def intensity_centroid_angle(
     """
     if x.size == 0:
         return np.zeros(0, np.float32)
-    wu, wv = (_WU, _WV) if radius == HALF_PATCH else _disc_weights(radius)
+    weights = _WEIGHTS if radius == HALF_PATCH else _disc_weights(radius)
     k = 2 * radius + 1
-    windows = sliding_window_view(image, (k, k))
+    h, w = image.shape
+    # (h-k+1, w-k+1, k, k) windows as a strided view; fancy indexing copies only the n patches.
+    windows = as_strided(image, (h - k + 1, w - k + 1, k, k), image.strides * 2, writeable=False)
     patches = windows[y - radius, x - radius].reshape(x.size, k * k).astype(np.float32)
-    m10 = patches @ wu
-    m01 = patches @ wv
-    return np.mod(np.degrees(np.arctan2(m01, m10)), 360.0).astype(np.float32)
+    m = patches @ weights  # (n, 2): m10, m01 in one pass over the patches
+    return np.mod(np.degrees(np.arctan2(m[:, 1], m[:, 0])), 360.0).astype(np.float32)

@@ -6,6 +6,10 @@ bilinear interpolation (``cv2.resize``), its size rounded to whole pixels. Becau
 ``(x_l + 0.5) * sx[l] - 0.5`` in level 0, with ``sx[l] = width_0 / width_l`` (the product of the
 per-step ratios telescopes). Using that mapping instead of the nominal ``x_l * 1.2 ** l``
 removes a bias of up to 1.3 px on the coarsest level.
+
+All levels live in ONE contiguous uint8 buffer (``flat``), level ``l`` at ``offsets[l]``, row-major
+with its own width: ``levels[l]`` are views of it. Code that reads windows from many levels at once
+(stereo refinement) gathers from ``flat`` with one index computation instead of a loop over levels.
 """
 
 from __future__ import annotations
@@ -28,11 +32,17 @@ class ImagePyramid:
         levels: ``N_LEVELS`` uint8 images, ``levels[0]`` is the input, shape ``(h_l, w_l)``.
         scale_x: ``(n_levels,)`` float64, ``width_0 / width_l``.
         scale_y: ``(n_levels,)`` float64, ``height_0 / height_l``.
+        flat: ``(sum of h_l * w_l,)`` uint8, the buffer the levels are views of.
+        offsets: ``(n_levels,)`` int64, index in ``flat`` of pixel ``(0, 0)`` of each level.
+        widths: ``(n_levels,)`` int64, ``w_l`` (the row stride of level ``l`` in ``flat``).
     """
 
     levels: tuple[GrayImage, ...]
     scale_x: NDArray[np.float64]
     scale_y: NDArray[np.float64]
+    flat: NDArray[np.uint8]
+    offsets: NDArray[np.int64]
+    widths: NDArray[np.int64]
 
     def to_level0(
         self, xy: NDArray[np.float32], level: int
@@ -63,13 +73,26 @@ def build_pyramid(
     if image.ndim != 2 or image.dtype != np.uint8:
         raise ValueError(f"build_pyramid needs a 2-D uint8 image, got {image.dtype} {image.shape}")
     h0, w0 = image.shape
-    levels: list[GrayImage] = [np.ascontiguousarray(image)]
+    sizes = [(w0, h0)]
     for lvl in range(1, n_levels):
         s = scale_factor**lvl
-        size = (max(1, round(w0 / s)), max(1, round(h0 / s)))
-        levels.append(
-            np.asarray(cv2.resize(levels[-1], size, interpolation=cv2.INTER_LINEAR), np.uint8)
-        )
-    scale_x = np.array([w0 / lv.shape[1] for lv in levels], dtype=np.float64)
-    scale_y = np.array([h0 / lv.shape[0] for lv in levels], dtype=np.float64)
-    return ImagePyramid(levels=tuple(levels), scale_x=scale_x, scale_y=scale_y)
+        sizes.append((max(1, round(w0 / s)), max(1, round(h0 / s))))
+    areas = np.array([w * h for w, h in sizes], dtype=np.int64)
+    offsets = np.concatenate(([0], np.cumsum(areas)[:-1])).astype(np.int64)
+    flat = np.empty(int(areas.sum()), dtype=np.uint8)
+    views = [
+        flat[o : o + a].reshape(h, w)
+        for o, a, (w, h) in zip(offsets.tolist(), areas.tolist(), sizes, strict=True)
+    ]
+    views[0][...] = image
+    for lvl in range(1, n_levels):
+        # Written straight into the buffer: cv2.resize fills a matching contiguous ``dst``.
+        out = cv2.resize(views[lvl - 1], sizes[lvl], dst=views[lvl],
+                         interpolation=cv2.INTER_LINEAR)
+        if out is not views[lvl]:  # a binding that allocated anyway: copy into place
+            views[lvl][...] = out
+    scale_x = np.array([w0 / w for w, _ in sizes], dtype=np.float64)
+    scale_y = np.array([h0 / h for _, h in sizes], dtype=np.float64)
+    widths = np.array([w for w, _ in sizes], dtype=np.int64)
+    return ImagePyramid(levels=tuple(views), scale_x=scale_x, scale_y=scale_y, flat=flat,
+                        offsets=offsets, widths=widths)

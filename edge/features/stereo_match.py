@@ -17,6 +17,13 @@ Per left keypoint (all steps vectorised over keypoints):
 5. ``depth = fx * b / disparity``; a disparity that comes out ``<= 0`` after refinement is rejected
    (ORB-SLAM2 clamps it to 0.01 px instead, i.e. a point at a huge depth).
 
+Cost (one core, 752x480, ~1200 keypoints a side): candidate pairs come straight out of
+``(row, octave)`` buckets, so the octave test costs nothing; the refinement gathers every window
+of every level in one indexing step on the pyramids' flat buffers (one contiguous row copy per
+window row) and the zero-mean SSD of all 11 shifts is 11 batched products: about 3.3 ms in all,
+from about 5.5 ms with a loop over levels and per-pixel gathers
+(``python -m bench.frontend_speed``).
+
 Where this departs from ORB-SLAM2, and why (measured on the rendered static_book and easy_dragon
 scenes, 752x480, noise sigma 1.5, against the renderer's true disparity, 3 frames each):
 
@@ -36,12 +43,12 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
 from edge.features.hamming import hamming_indexed
 from edge.features.pyramid import ImagePyramid
-from edge.features.types import LEVEL_SCALE, Keypoints, StereoKeypoints
+from edge.features.types import LEVEL_SCALE, N_LEVELS, Keypoints, StereoKeypoints
 from edge.types import RectifiedCamera
 
 log = logging.getLogger(__name__)
@@ -96,8 +103,8 @@ def match_stereo(
     max_disp = camera.bf / min_depth
 
     li, rj = _row_candidates(left, right, left_pyramid.levels[0].shape[0], cfg.row_band)
-    disp = left.xy[li, 0] - right.xy[rj, 0]
-    ok = (disp >= 0.0) & (disp <= max_disp) & (np.abs(left.octave[li] - right.octave[rj]) <= 1)
+    disp = left.xy[li, 0] - right.xy[rj, 0]  # octaves within one: _row_candidates saw to it
+    ok = (disp >= 0.0) & (disp <= max_disp)
     li, rj = li[ok], rj[ok]
     if li.size == 0:
         return StereoKeypoints(left=left, u_right=u_right, depth_m=depth)
@@ -129,7 +136,13 @@ def match_stereo(
 def _row_candidates(
     left: Keypoints, right: Keypoints, height: int, row_band: float
 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """All ``(left, right)`` index pairs whose right row band covers the left keypoint's row."""
+    """All ``(left, right)`` index pairs whose right row band covers the left keypoint's row and
+    whose octaves differ by at most one, grouped by left keypoint (``li`` ascending).
+
+    Each right keypoint is listed under every ``(row, octave)`` bucket it covers, buckets sorted
+    by ``row * N_LEVELS + octave``: a left keypoint's candidates (its row, octave ``o - 1`` to
+    ``o + 1``) are then ONE contiguous run of the sorted list.
+    """
     r = row_band * LEVEL_SCALE[right.octave]
     y = right.xy[:, 1].astype(np.float64)
     lo = np.clip(np.floor(y - r), 0, height - 1).astype(np.int64)
@@ -137,13 +150,19 @@ def _row_candidates(
     span = hi - lo + 1
     owner = np.repeat(np.arange(len(right)), span)
     rows = np.repeat(lo, span) + (np.arange(owner.size) - np.repeat(np.cumsum(span) - span, span))
-    by_row = np.argsort(rows, kind="stable")
-    items = owner[by_row]
-    ptr = np.zeros(height + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=height), out=ptr[1:])
+    n_oct = N_LEVELS
+    bucket = rows * n_oct + right.octave[owner]
+    by_bucket = np.argsort(bucket, kind="stable")
+    items = owner[by_bucket]
+    ptr = np.zeros(height * n_oct + 1, dtype=np.int64)
+    np.cumsum(np.bincount(bucket, minlength=height * n_oct), out=ptr[1:])
 
     row_l = np.clip(np.rint(left.xy[:, 1]), 0, height - 1).astype(np.int64)
-    begin, count = ptr[row_l], ptr[row_l + 1] - ptr[row_l]
+    o = left.octave.astype(np.int64)
+    first = row_l * n_oct + np.maximum(o - 1, 0)
+    last = row_l * n_oct + np.minimum(o + 1, n_oct - 1)  # inclusive
+    begin = ptr[first]
+    count = ptr[last + 1] - begin
     li = np.repeat(np.arange(len(left)), count)
     within = np.arange(li.size) - np.repeat(np.cumsum(count) - count, count)
     rj = items[np.repeat(begin, count) + within]
@@ -159,47 +178,59 @@ def _refine(
     *,
     cfg: StereoMatchConfig,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Sub-pixel ``u_right`` (level 0, NaN if rejected) and RMS window distance, each ``(m,)``."""
+    """Sub-pixel ``u_right`` (level 0, NaN if rejected) and RMS window distance, each ``(m,)``.
+
+    All levels at once: the left windows and right strips are gathered from the pyramids' flat
+    buffers with one index computation (each match on its left keypoint's level).
+    """
     w, span = cfg.window_half, cfg.search_half
     k = 2 * w + 1
     n_off = 2 * span + 1
     m = li.size
     u_out = np.full(m, np.nan, dtype=np.float64)
     rms_out = np.full(m, np.inf, dtype=np.float64)
+    if m == 0:
+        return u_out, rms_out
     octave = left.octave[li]
-    for level in np.unique(octave).tolist():
-        sel = np.flatnonzero(octave == level)
-        img_l = left_pyramid.levels[level]
-        img_r = right_pyramid.levels[level]
-        sx, sy = left_pyramid.scale_x[level], left_pyramid.scale_y[level]
-        xy_l = left.xy[li[sel]].astype(np.float64)
-        ul = np.rint((xy_l[:, 0] + 0.5) / sx - 0.5).astype(np.int64)
-        vl = np.rint((xy_l[:, 1] + 0.5) / sy - 0.5).astype(np.int64)
-        ur0 = np.rint((u_right0[sel].astype(np.float64) + 0.5) / sx - 0.5).astype(np.int64)
-        h, wid = img_r.shape
-        inside = (
-            (vl - w >= 0) & (vl + w < h) & (ul - w >= 0) & (ul + w < wid)
-            & (ur0 - span - w >= 0) & (ur0 + span + w < wid)
-        )
-        sel, ul, vl, ur0 = sel[inside], ul[inside], vl[inside], ur0[inside]
-        if sel.size == 0:
-            continue
-        patch_l = sliding_window_view(img_l, (k, k))[vl - w, ul - w].astype(np.float32)
-        strip_r = sliding_window_view(img_r, (k, k + 2 * span))[vl - w, ur0 - span - w]
-        strip_r = strip_r.astype(np.float32)
-        cost = _zero_mean_ssd(patch_l, strip_r, n_off)  # (s, n_off)
-        best = np.argmin(cost, axis=1)
-        interior = (best > 0) & (best < n_off - 1)
-        rows = np.arange(sel.size)
-        bi = np.clip(best, 1, n_off - 2)
-        d1, d2, d3 = cost[rows, bi - 1], cost[rows, bi], cost[rows, bi + 1]
-        denom = 2.0 * (d1 + d3 - 2.0 * d2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            delta = np.where(denom > 0, (d1 - d3) / denom, np.inf)
-        ok = interior & (np.abs(delta) <= 1.0)
-        u_level = ur0 + (best - span) + delta
-        u_out[sel[ok]] = (u_level[ok] + 0.5) * sx - 0.5
-        rms_out[sel[ok]] = np.sqrt(cost[rows, best][ok] / (k * k))
+    sx, sy = left_pyramid.scale_x[octave], left_pyramid.scale_y[octave]
+    xy_l = left.xy[li].astype(np.float64)
+    ul = np.rint((xy_l[:, 0] + 0.5) / sx - 0.5).astype(np.int64)
+    vl = np.rint((xy_l[:, 1] + 0.5) / sy - 0.5).astype(np.int64)
+    ur0 = np.rint((u_right0.astype(np.float64) + 0.5) / sx - 0.5).astype(np.int64)
+    heights = np.array([lv.shape[0] for lv in right_pyramid.levels], dtype=np.int64)[octave]
+    wid = right_pyramid.widths[octave]
+    inside = (
+        (vl - w >= 0) & (vl + w < heights) & (ul - w >= 0) & (ul + w < wid)
+        & (ur0 - span - w >= 0) & (ur0 + span + w < wid)
+    )
+    sel = np.flatnonzero(inside)
+    if sel.size == 0:
+        return u_out, rms_out
+    octave, ul, vl, ur0, wid = octave[sel], ul[sel], vl[sel], ur0[sel], wid[sel]
+    # One fancy index per window ROW: a (len, width) strided view of the flat buffer turns each
+    # row start into a contiguous copy (3x faster than indexing every pixel).
+    row_off = np.arange(k, dtype=np.int64)[None, :] * wid[:, None]  # (s, k)
+    top = vl - w
+    start_l = left_pyramid.offsets[octave] + top * left_pyramid.widths[octave] + (ul - w)
+    start_r = right_pyramid.offsets[octave] + top * wid + (ur0 - span - w)
+    rows_l = _rows(left_pyramid.flat, k)[start_l[:, None] + row_off]
+    rows_r = _rows(right_pyramid.flat, k + n_off - 1)[start_r[:, None] + row_off]
+    patch_l = rows_l.astype(np.float32)  # (s, k, k)
+    strip_r = rows_r.astype(np.float32)  # (s, k, k + n_off - 1)
+    cost = _zero_mean_ssd(patch_l, strip_r, n_off)  # (s, n_off)
+    best = np.argmin(cost, axis=1)
+    interior = (best > 0) & (best < n_off - 1)
+    rows = np.arange(sel.size)
+    bi = np.clip(best, 1, n_off - 2)
+    d1, d2, d3 = cost[rows, bi - 1], cost[rows, bi], cost[rows, bi + 1]
+    denom = 2.0 * (d1 + d3 - 2.0 * d2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        delta = np.where(denom > 0, (d1 - d3) / denom, np.inf)
+    ok = interior & (np.abs(delta) <= 1.0)
+    u_level = ur0 + (best - span) + delta
+    scale = sx[sel]
+    u_out[sel[ok]] = (u_level[ok] + 0.5) * scale[ok] - 0.5
+    rms_out[sel[ok]] = np.sqrt(cost[rows, best][ok] / (k * k))
     return u_out, rms_out
 
 
@@ -211,22 +242,30 @@ def _zero_mean_ssd(
     ``strip_r`` is ``(s, k, k + n_off - 1)``; window ``o`` is ``strip_r[:, :, o:o + k]``. With
     ``L' = L - mean(L)`` and ``R'_o = R_o - mean(R_o)``:
     ``SSD_o = sum L'^2 + sum R'_o^2 - 2 sum L' R_o`` (``sum L' = 0`` makes the cross term need no
-    mean of ``R_o``): a correlation, row by row, plus running sums for the right windows.
-    Returns ``(s, n_off)`` float64, non-negative.
+    mean of ``R_o``): a correlation, column by column of the patch (``k`` batched
+    ``(k, n_off)`` products, the fastest of the layouts tried), plus running sums for the right
+    windows. Returns ``(s, n_off)`` float64, non-negative.
     """
     s, k, _ = patch_l.shape
     n = k * k
     pl = patch_l - patch_l.reshape(s, n).mean(axis=1)[:, None, None]
     cross = np.zeros((s, n_off), np.float32)
-    for r in range(k):  # row by row on strided views: no (s, n_off, k*k) copy
-        rows = sliding_window_view(strip_r[:, r, :], k, axis=1)  # (s, n_off, k)
-        cross += np.einsum("soc,sc->so", rows, pl[:, r, :])
-    col = strip_r.sum(axis=1)  # (s, k + n_off - 1), exact: integers below 2**24
-    col2 = np.einsum("srx,srx->sx", strip_r, strip_r)
-    zero = np.zeros((s, 1), np.float64)
-    c1 = np.concatenate([zero, np.cumsum(col, axis=1, dtype=np.float64)], axis=1)
-    c2 = np.concatenate([zero, np.cumsum(col2, axis=1, dtype=np.float64)], axis=1)
-    sum_r = c1[:, k : k + n_off] - c1[:, :n_off]
-    var_r = (c2[:, k : k + n_off] - c2[:, :n_off]) - sum_r * sum_r / n  # sum R'_o^2
-    ssd = np.einsum("src,src->s", pl, pl).astype(np.float64)[:, None] + var_r - 2.0 * cross
+    for c in range(k):  # strided views of the strip: no (s, n_off, k*k) copy
+        cross += np.einsum("sro,sr->so", strip_r[:, :, c : c + n_off], pl[:, :, c])
+    # Column sums and their running sums are exact in float32 (integers below 2**24).
+    c1 = np.cumsum(strip_r.sum(axis=1), axis=1)  # (s, k + n_off - 1)
+    c2 = np.cumsum(np.einsum("srx,srx->sx", strip_r, strip_r), axis=1)
+    sum_r = c1[:, k - 1 :].astype(np.float64)  # window sums: c[o + k - 1] - c[o - 1]
+    sum_r[:, 1:] -= c1[:, : n_off - 1]
+    sq_r = c2[:, k - 1 :].astype(np.float64)
+    sq_r[:, 1:] -= c2[:, : n_off - 1]
+    var_r = sq_r - sum_r * sum_r / n  # sum R'_o^2
+    flat_l = pl.reshape(s, n)
+    ssd = np.einsum("sx,sx->s", flat_l, flat_l).astype(np.float64)[:, None] + var_r - 2.0 * cross
     return np.maximum(ssd, 0.0)
+
+
+def _rows(flat: NDArray[np.uint8], width: int) -> NDArray[np.uint8]:
+    """Read-only ``(len(flat) - width + 1, width)`` view: row ``i`` is ``flat[i : i + width]``."""
+    return as_strided(flat, (flat.size - width + 1, width), (flat.strides[0],) * 2,
+                      writeable=False)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from edge.features.grid import CellGrid, empty_cell_runs, spread_over_grid
+from edge.features.grid import CellGrid, spread_over_grid, spread_over_grid_groups
 
 
 def test_best_of_every_cell_comes_before_any_second_best() -> None:
@@ -26,6 +26,18 @@ def test_cell_grid_tiles_the_region() -> None:
     assert g.cell_of(xy).tolist() == [0, 24 * 15 - 1, 0]
 
 
-def test_empty_runs() -> None:
-    occ = np.array([[1, 0, 0, 1, 0], [0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], dtype=bool)
-    assert empty_cell_runs(occ) == [(0, 1, 3), (0, 4, 5), (1, 0, 5)]
+def test_groups_are_spread_as_if_each_were_alone() -> None:
+    # Two groups (levels): cells 0-1 belong to group 0, cells 2-3 to group 1.
+    cell = np.array([0, 0, 1, 2, 2, 2, 3, 1, 3])
+    group = np.array([0, 0, 0, 1, 1, 1, 1, 0, 1])
+    resp = np.array([10, 40, 30, 5, 50, 20, 60, 35, 7], dtype=np.float32)
+    # group 0: rank 0 = idx 1 (40, cell 0), 7 (35, cell 1); rank 1 = idx 2 (30), 0 (10)
+    # group 1: rank 0 = idx 6 (60, cell 3), 4 (50, cell 2); rank 1 = idx 5 (20), 8 (7); rank 2 = 3
+    got = spread_over_grid_groups(cell, group, resp, np.array([3, 4]))
+    assert got.tolist() == [1, 7, 2, 6, 4, 5, 8]
+    for g, keep in ((0, 3), (1, 4)):
+        idx = np.flatnonzero(group == g)
+        alone = idx[spread_over_grid(cell[idx], resp[idx], keep)]
+        assert got[group[got] == g].tolist() == alone.tolist()
+    # A group asking for nothing gets nothing; one asking for more gets all it has.
+    assert spread_over_grid_groups(cell, group, resp, np.array([0, 99])).tolist() == [6, 4, 5, 8, 3]

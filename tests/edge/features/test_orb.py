@@ -164,3 +164,25 @@ def test_excluded_pixels_get_no_keypoints_and_the_count_is_met_elsewhere(
 def test_exclude_mask_of_the_wrong_size_is_refused(image: np.ndarray) -> None:
     with pytest.raises(ValueError, match="does not match"):
         OrbExtractor().extract(image, exclude=np.zeros((10, 10), dtype=bool))
+
+
+def test_strong_candidates_are_exactly_what_fast_at_the_high_threshold_finds(
+    image: np.ndarray,
+) -> None:
+    # One FAST pass at the low threshold stands for the two thresholds: its corners scoring
+    # >= 20 must be exactly FAST(20)'s corners (same positions), on every level.
+    ex = OrbExtractor()
+    pyramid = ex.extract(image)[1]
+    cand = ex._candidates(pyramid)
+    assert cand is not None
+    _, xy, resp, level, cell = cand
+    fast20 = cv2.FastFeatureDetector.create(20, True)
+    for lvl, img in enumerate(pyramid.levels):
+        o = 16  # the interior FAST is run on (EDGE_PX - 3)
+        ref = np.asarray(cv2.KeyPoint.convert(fast20.detect(img[o:-o, o:-o]))).reshape(-1, 2) + o
+        got = xy[(level == lvl) & (resp >= 20)]
+        assert {tuple(p) for p in got.tolist()} == {tuple(p) for p in ref.tolist()}, lvl
+    # Weak corners are kept only in cells without a strong one (cells are numbered across levels).
+    weak = resp < 20
+    assert weak.any()
+    assert not set(cell[weak].tolist()) & set(cell[~weak].tolist())

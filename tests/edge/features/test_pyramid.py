@@ -39,3 +39,16 @@ def test_level_pixels_map_to_where_their_content_came_from() -> None:
             assert np.abs(np.array(found) * 1.2**level - centres).min() > 0.8
         back = pyr.to_level(xy0, np.full(len(xy0), level, np.int32))
         assert np.allclose(back, found, atol=1e-3)
+
+
+def test_levels_are_views_of_one_flat_buffer() -> None:
+    rng = np.random.default_rng(0)
+    pyr = build_pyramid(rng.integers(0, 256, (480, 752), dtype=np.uint8))
+    for lvl, lv in enumerate(pyr.levels):
+        h, w = lv.shape
+        assert pyr.widths[lvl] == w
+        assert np.shares_memory(lv, pyr.flat)
+        # Pixel (x, y) of level l is flat[offsets[l] + y * w + x].
+        y, x = h - 3, w - 5
+        assert pyr.flat[pyr.offsets[lvl] + y * w + x] == lv[y, x]
+    assert pyr.flat.size == sum(lv.size for lv in pyr.levels)

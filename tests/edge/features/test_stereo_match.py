@@ -93,3 +93,34 @@ def test_frontend_threads_give_the_same_result_as_serial_and_drop_dynamic_pixels
     xy = np.rint(a.stereo.left.xy).astype(int)
     assert not dynamic[xy[:, 1], xy[:, 0]].any()
     assert a.timings.extract_ms > 0 and a.timings.match_ms > 0
+
+
+def test_row_candidates_are_exactly_the_pairs_in_band_and_octave() -> None:
+    from edge.features.stereo_match import _row_candidates
+
+    rng = np.random.default_rng(11)
+
+    def random_kps(n: int) -> Keypoints:
+        return Keypoints(
+            xy=np.stack([rng.uniform(0, 752, n), rng.uniform(0, 480, n)], 1).astype(np.float32),
+            octave=rng.integers(0, 8, n).astype(np.int32),
+            angle=np.zeros(n, np.float32), response=np.zeros(n, np.float32),
+            descriptors=np.zeros((n, 32), np.uint8),
+        )
+
+    left, right = random_kps(300), random_kps(400)
+    li, rj = _row_candidates(left, right, 480, 2.0)
+    assert np.all(np.diff(li) >= 0)  # grouped by left keypoint
+    row_l = np.clip(np.rint(left.xy[:, 1]), 0, 479)
+    r = 2.0 * LEVEL_SCALE[right.octave]
+    lo = np.clip(np.floor(right.xy[:, 1] - r), 0, 479)
+    hi = np.clip(np.ceil(right.xy[:, 1] + r), 0, 479)
+    brute = {
+        (i, j)
+        for i in range(len(left))
+        for j in range(len(right))
+        if lo[j] <= row_l[i] <= hi[j] and abs(int(left.octave[i]) - int(right.octave[j])) <= 1
+    }
+    got = set(zip(li.tolist(), rj.tolist(), strict=True))
+    assert len(got) == li.size  # no pair twice
+    assert got == brute
