@@ -1,25 +1,47 @@
-"""``edge-slam --replay DIR``: the runtime's command line.
+"""``edge-slam --replay DIR | --camera usb|oak``: the runtime's command line.
 
-For now the pipeline is: parse arguments → open the source → for each frame the named steps
-``read`` and ``rectify`` → a summary (frames, frames/s, ms per step). The SLAM, the mask network
-and publishing are not integrated yet, and the command says so; ``--trajectory`` is refused
-until there are poses to write.
+Parse arguments -> open the source -> ``EdgeRuntime.process_stream`` (rectify, mask, ORB,
+stereo matching one frame ahead in a worker thread; tracking with local mapping in its own
+thread; publishing; outlier log) -> the TUM trajectory written as it goes (tracked frames only,
+input timestamps) -> a summary: frames, tracked %, frames/s, ms per stage, keyframes, map
+points, state changes. SIGTERM / Ctrl-C finish the current frame and close every file; under
+systemd the service reports READY, pings the watchdog per frame and says STOPPING.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
 from edge.calib.rectify import Rectifier
 from edge.cli_util import run_with_error_boundary, setup_logging
 from edge.errors import InputError
-from edge.sources.replay import ReplaySource, open_replay, replay_kind
+from edge.mask.base import MaskProvider, NullMask
+from edge.mask.folder import FolderMask
+from edge.mask.gt import GroundTruthMask
+from edge.mask.writer import MaskWriter
+from edge.publish.cli_args import add_publish_arguments, publisher_from_args
+from edge.record.outlier_log import OutlierLogWriter
+from edge.runtime import EdgeRuntime, FrameResult, RuntimeConfig
+from edge.sources.base import StereoSource
+from edge.sources.camera_args import (
+    add_camera_arguments,
+    add_record_arguments,
+    open_camera_or_fail,
+    recorder_from_args,
+)
+from edge.sources.replay import open_replay, replay_kind
+from edge.sources.sdnotify import SystemdNotifier
+from edge.sources.shutdown import handle_shutdown_signals, until_stopped
+from edge.trajectory import TumWriter
 from edge.types import StereoFrame
 
 PROG = "edge-slam"
@@ -27,92 +49,204 @@ PROG = "edge-slam"
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog=PROG, description="Stereo SLAM runtime (for now: replay and rectify frames).",
+        prog=PROG, description="Stereo (or monocular) feature SLAM on a recording or a camera.",
         epilog="'edge-slam listen --help' for the subscriber.")
-    p.add_argument("--replay", type=Path, metavar="DIR", required=True,
+    p.add_argument("--replay", type=Path, metavar="DIR",
                    help="a native recording or a EuRoC ASL folder")
+    p.add_argument("--mono", action="store_true",
+                   help="monocular mode: left image only, two-view initialisation, "
+                        "arbitrary scale")
+    p.add_argument("--mask", default="none", metavar="none|gt|DIR",
+                   help="dynamic-pixel masks: none, gt (the recording's ground truth) or a "
+                        "folder of <t_ns>.png (non-zero = dynamic); keypoints on dynamic "
+                        "pixels are dropped before stereo matching (default none)")
+    p.add_argument("--save-masks", type=Path, metavar="DIR",
+                   help="write the mask used for each frame as DIR/<t_ns>.png")
+    p.add_argument("--trajectory", type=Path, metavar="OUT",
+                   help="write the TUM trajectory (tracked frames only) as it goes")
+    p.add_argument("--outlier-log", type=Path, metavar="FILE",
+                   help="write every match of every frame with its inlier/outlier label "
+                        "(binary, documented in edge/record/outlier_log.py)")
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
-    p.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C stops)")
-    p.add_argument("--no-publish", action="store_true", help="do not publish over Zenoh")
-    p.add_argument("--trajectory", type=Path, metavar="OUT", help="write the TUM trajectory")
+    p.add_argument("--loop", action="store_true",
+                   help="replay: start again at the end (Ctrl-C or --max-frames stops); "
+                        "timestamps keep increasing across loops")
+    p.add_argument("--features", type=int, metavar="N",
+                   help="ORB keypoints per image (default: 1200 at 752x480, scaled by area)")
+    p.add_argument("--no-local-ba", action="store_true", help="skip local bundle adjustment")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    add_camera_arguments(p)
+    add_record_arguments(p)
+    add_publish_arguments(p)
     return p
 
 
-class StageClock:
-    """Accumulated wall time per named step, and how the run went."""
+def mask_provider(spec: str, recording: Path | None) -> MaskProvider:
+    """``none`` / ``gt`` / a folder, as ``--mask`` says."""
+    if spec == "none":
+        return NullMask()
+    if spec == "gt":
+        if recording is None:
+            raise InputError(None, "--mask gt needs --replay (a live camera has no ground truth)")
+        return GroundTruthMask(recording)
+    folder = Path(spec)
+    if not folder.is_dir():
+        raise InputError(folder, "--mask: not 'none', 'gt' or an existing folder of masks")
+    return FolderMask(folder)
 
-    def __init__(self, *names: str) -> None:
-        self.seconds = dict.fromkeys(names, 0.0)
-        self.frames = 0
-        self.elapsed = 0.0
-        self.interrupted = False
 
-    def add(self, name: str, since: float) -> float:
-        now = time.perf_counter()
-        self.seconds[name] += now - since
-        return now
-
-
-def timed_frames(source: ReplaySource, clock: StageClock, loop: bool) -> Iterator[StereoFrame]:
-    """The source's frames (again and again with ``loop``), timing each read as ``read``."""
+def frames_of(source: StereoSource, loop: bool) -> Iterator[StereoFrame]:
+    """The source's frames; with ``loop`` again and again, shifted in time so that timestamps
+    keep increasing (one frame period after the last one) and indices keep counting."""
+    offset_ns = 0
+    index = 0
     while True:
-        it = iter(source)
-        while True:
-            t0 = time.perf_counter()
-            frame = next(it, None)
-            clock.add("read", t0)
-            if frame is None:
-                break
-            yield frame
-        if not loop or len(source) == 0:
+        first = last = None
+        n = 0
+        for frame in source:
+            first = frame.t_ns if first is None else first
+            last = frame.t_ns
+            n += 1
+            yield dataclasses.replace(frame, t_ns=frame.t_ns + offset_ns, index=index)
+            index += 1
+        if not loop or first is None or last is None:
             return
+        period = max(1, (last - first) // max(1, n - 1))
+        offset_ns += last - first + period
 
 
-def summary(path: Path, kind: str, source: ReplaySource, rectifier: Rectifier,
-            clock: StageClock) -> str:
-    """What the user reads at the end: frames, frames/s, ms per step, what is not done yet."""
-    cal = source.calibration
-    n, elapsed = clock.frames, clock.elapsed
+def recorded(frames: Iterable[StereoFrame], recorder: Any) -> Iterator[StereoFrame]:
+    """``frames``, each written to ``recorder`` (``--record``) as it passes."""
+    for frame in frames:
+        recorder.write(frame)
+        yield frame
+
+
+def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any], *,
+                   mono: bool, elapsed: float, interrupted: bool,
+                   stopped_by: str | None = None) -> str:
+    """What the user reads at the end of a run."""
+    n = s["frames"]
+    cam = rectifier.camera
+    pct = 100.0 * s["tracked"] / n if n else 0.0
+    verb = "replayed"
+    if interrupted:
+        verb = "interrupted after"
+    elif stopped_by is not None:
+        verb = f"stopped ({stopped_by}) after"
     lines = [
-        f"{'interrupted after' if clock.interrupted else 'replayed'} {n} frames from {path} "
-        f"({kind}, {cal.left.width}x{cal.left.height}, "
-        f"{'already rectified' if rectifier.is_identity else 'rectified here'}) in "
-        f"{elapsed:.2f} s: {n / elapsed if elapsed > 0 else 0.0:.1f} frames/s",
+        f"{verb} {n} frames from {what} "
+        f"({kind}, {cam.width}x{cam.height}, "
+        f"{'already rectified' if rectifier.is_identity else 'rectified here'}) with "
+        f"{'mono' if mono else 'stereo'} SLAM in {elapsed:.2f} s: "
+        f"{n / elapsed if elapsed > 0 else 0.0:.1f} frames/s",
+        f"  tracked    {s['tracked']} / {n} frames ({pct:.1f} %)",
+        f"  keyframes  {s['keyframes']}   map points {s['map_points']}   map id {s['map_id']}",
+        "  time per stage (read..match run one frame ahead of tracking, in a worker thread):",
     ]
-    for name, seconds in clock.seconds.items():
-        lines.append(f"  {name:<8} {1000.0 * seconds / max(n, 1):8.2f} ms/frame")
-    lines.append("SLAM is not integrated yet: no poses were estimated, nothing was published.")
+    for name, mean in s["stage_ms"].items():
+        median = s["stage_ms_median"][name]
+        lines.append(f"    {name:<8} {mean:8.2f} ms/frame (median {median:.2f})")
+    mp = s["mapping"]
+    lines.append(f"  local mapping: {mp['keyframes']} keyframes, {mp['ba_runs']} local BAs "
+                 f"({mp['ba_ms_mean']:.1f} ms each), {mp['points_created']} points "
+                 f"triangulated, {mp['points_culled']} culled")
+    changes = s["state_changes"]
+    lines.append(f"  state changes: {len(changes)}")
+    for _, msg in changes[:20]:
+        lines.append(f"    {msg}")
+    if len(changes) > 20:
+        lines.append(f"    ... and {len(changes) - 20} more")
     return "\n".join(lines)
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.trajectory is not None:
-        raise InputError(args.trajectory, "--trajectory needs the SLAM, which is not integrated "
-                         "yet; nothing to write")
+def _write_pose(traj: TumWriter | None, r: FrameResult) -> None:
+    if traj is None:
+        return
+    for q in r.recovered:
+        if q.T_world_cam is not None:
+            traj.write(q.t_ns, q.T_world_cam)
+    if r.T_world_cam is not None:
+        traj.write(r.t_ns, r.T_world_cam)
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if (args.replay is None) == (args.camera is None):
+        raise InputError(None, "give exactly one source: --replay DIR or --camera usb|oak")
     if args.max_frames is not None and args.max_frames <= 0:
         raise InputError(None, f"--max-frames must be positive, got {args.max_frames}")
-    kind = replay_kind(args.replay)
-    with open_replay(args.replay) as source:
+    if args.features is not None and args.features < 100:
+        raise InputError(None, f"--features must be at least 100, got {args.features}")
+    if args.loop and args.replay is None:
+        raise InputError(None, "--loop needs --replay")
+
+
+def run(args: argparse.Namespace) -> int:
+    _check_args(args)
+    kind = replay_kind(args.replay) if args.replay is not None else f"camera {args.camera}"
+    masks = mask_provider(args.mask, args.replay)
+    notifier = SystemdNotifier()
+    with contextlib.ExitStack() as stack:
+        stop = stack.enter_context(handle_shutdown_signals())
+        source: StereoSource = stack.enter_context(
+            open_replay(args.replay) if args.replay is not None else open_camera_or_fail(args)
+        )
         rectifier = Rectifier(source.calibration, source.rectification)
-        clock = StageClock("read", "rectify")
-        total = args.max_frames if args.loop else min(len(source), args.max_frames or len(source))
+        cam = rectifier.camera
+        publisher = publisher_from_args(args)
+        stack.callback(publisher.close)
+        recorder = recorder_from_args(args, source)
+        if recorder is not None:
+            stack.enter_context(recorder)
+        outlier_log = None
+        if args.outlier_log is not None:
+            outlier_log = stack.enter_context(OutlierLogWriter(args.outlier_log, {
+                "camera": {"width": cam.width, "height": cam.height, "fx": cam.fx,
+                           "fy": cam.fy, "cx": cam.cx, "cy": cam.cy,
+                           "baseline_m": cam.baseline_m},
+                "mono": bool(args.mono), "source": str(args.replay or kind), "mask": args.mask,
+            }))
+        traj = stack.enter_context(TumWriter(args.trajectory)) if args.trajectory else None
+        config = RuntimeConfig(mono=args.mono, local_ba=not args.no_local_ba,
+                               n_features=args.features,
+                               fps=float(getattr(source, "rate_hz", None) or 20.0))
+        runtime = EdgeRuntime(
+            rectifier, masks, config, publisher=publisher, outlier_log=outlier_log,
+            mask_sink=MaskWriter(args.save_masks) if args.save_masks is not None else None,
+        )
+        stack.callback(runtime.close)  # runs first: mapping finishes before files close
+        total: int | None = args.max_frames
+        if args.replay is not None and not args.loop:
+            n_src = len(source)  # type: ignore[arg-type]
+            total = min(n_src, args.max_frames or n_src)
+        frames: Iterable[StereoFrame] = frames_of(source, args.loop)
+        if recorder is not None:
+            frames = recorded(frames, recorder)
+        interrupted = False
         start = time.perf_counter()
         try:
             with tqdm(total=total, unit=" frames", mininterval=0.5, file=sys.stderr) as bar:
-                for frame in timed_frames(source, clock, args.loop):
-                    t = time.perf_counter()
-                    rectifier.rectify(frame)
-                    clock.add("rectify", t)
-                    clock.frames += 1
+                stream = runtime.process_stream(until_stopped(frames, stop))
+                for count, r in enumerate(stream, start=1):
+                    _write_pose(traj, r)
+                    if count == 1:
+                        notifier.ready(f"{r.state.value}")
+                    notifier.tick()
+                    bar.set_postfix_str(f"{r.state.value}, {r.n_inliers} inliers", refresh=False)
                     bar.update(1)
-                    if args.max_frames is not None and clock.frames >= args.max_frames:
+                    if args.max_frames is not None and count >= args.max_frames:
                         break
         except KeyboardInterrupt:
-            clock.interrupted = True
-        clock.elapsed = time.perf_counter() - start
-        print(summary(args.replay, kind, source, rectifier, clock))
-    return 130 if clock.interrupted else 0
+            interrupted = True
+        finally:
+            notifier.stopping()
+        elapsed = time.perf_counter() - start
+        runtime.close()
+        what = str(args.replay) if args.replay is not None else f"--camera {args.camera}"
+        print(format_summary(what, kind, rectifier, runtime.summary(), mono=args.mono,
+                             elapsed=elapsed, interrupted=interrupted,
+                             stopped_by=stop.reason if stop.requested else None))
+    return 130 if interrupted else 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,332 @@
+"""``EdgeRuntime.process(frame) -> FrameResult``: the path of one frame, step by step.
+
+rectify -> mask (left image) -> extract ORB left/right in two threads, dropping keypoints on
+dynamic pixels -> stereo match -> track (pose, inlier/outlier labels; maybe a keyframe, which the
+local-mapping thread takes over) -> publish -> outlier log. Each step is timed; ``summary``
+gives the milliseconds per stage. The runtime owns the SLAM (map, tracker, mapping thread)
+and the feature front end; sources, mask providers, publishers and writers come from outside.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import defaultdict, deque
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge.calib.rectify import Rectifier
+from edge.features.frontend import StereoFrontend
+from edge.features.orb import OrbConfig
+from edge.mask.base import MaskProvider
+from edge.publish.base import NullPublisher, Publisher
+from edge.record.outlier_log import OutlierLogWriter
+from edge.slam.frame import Frame
+from edge.slam.local_ba import LocalBundleAdjuster
+from edge.slam.local_mapping import LocalMapping, MappingConfig
+from edge.slam.map import Map
+from edge.slam.monocular import MonocularInitializer
+from edge.slam.stereo_init import StereoInitializer
+from edge.slam.tracking import Tracker
+from edge.slam.tracking_types import Initializer, TrackingConfig, TrackingState
+from edge.types import BoolMask, StereoFrame
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+
+class MaskSink(Protocol):
+    def write(self, t_ns: int, mask: BoolMask | None, shape: tuple[int, int]) -> Any: ...
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """Settings of the runtime; ``n_features`` None scales ORB's target with the image size."""
+
+    mono: bool = False
+    fps: float = 20.0
+    n_features: int | None = None
+    local_ba: bool = True
+    threaded_mapping: bool = True
+    max_keyframes: int = 200
+    min_init_points: int = 100
+    model_id: str = "none"
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What became of one input frame."""
+
+    index: int
+    t_ns: int
+    state: TrackingState
+    T_world_cam: F64 | None
+    map_id: int
+    n_keypoints: int
+    n_matches: int
+    n_inliers: int
+    new_keyframe: bool
+    timings_ms: dict[str, float]
+    event: str | None = None
+    #: Monocular: earlier frames that were localised only once the first map existed, oldest
+    #: first; a trajectory writer emits them before this frame.
+    recovered: tuple[FrameResult, ...] = ()
+
+
+#: Per-stage times kept for the medians (the means use running sums): memory stays flat.
+_RECENT_TIMES = 4096
+
+
+@dataclass
+class _Front:
+    """A frame after the front end, waiting for tracking."""
+
+    index: int
+    t_ns: int
+    shape: tuple[int, int]
+    mask: BoolMask | None
+    frame: Frame
+    ms: dict[str, float]
+
+
+@dataclass
+class RuntimeStats:
+    frames: int = 0
+    tracked: int = 0
+    stage_sum_ms: dict[str, float] = field(default_factory=lambda: defaultdict(float))
+    stage_recent_ms: dict[str, deque[float]] = field(
+        default_factory=lambda: defaultdict(lambda: deque(maxlen=_RECENT_TIMES)))
+
+    def add(self, ms: dict[str, float]) -> None:
+        for k, v in ms.items():
+            self.stage_sum_ms[k] += v
+            self.stage_recent_ms[k].append(v)
+
+
+class EdgeRuntime:
+    """The on-device pipeline for one camera (see the module docstring for the steps)."""
+
+    def __init__(
+        self,
+        rectifier: Rectifier,
+        mask_provider: MaskProvider,
+        config: RuntimeConfig,
+        *,
+        publisher: Publisher | None = None,
+        outlier_log: OutlierLogWriter | None = None,
+        mask_sink: MaskSink | None = None,
+    ) -> None:
+        self.rectifier = rectifier
+        self.camera = rectifier.camera
+        self.masks = mask_provider
+        self.config = config
+        self.publisher: Publisher = publisher or NullPublisher()
+        self.outlier_log = outlier_log
+        self._held: list[Frame] = []
+        self.mask_sink = mask_sink
+        self.frontend = StereoFrontend(
+            self.camera, OrbConfig(n_features=config.n_features), parallel=not config.mono
+        )
+        self.map = Map()
+        self.mapping = LocalMapping(
+            self.map,
+            MappingConfig(mono=config.mono, local_ba=config.local_ba,
+                          max_keyframes=config.max_keyframes),
+            LocalBundleAdjuster(),
+        )
+        initializer: Initializer = (
+            MonocularInitializer() if config.mono else StereoInitializer(config.min_init_points)
+        )
+        self.tracker = Tracker(
+            self.map, initializer, self.mapping, TrackingConfig(mono=config.mono, fps=config.fps)
+        )
+        if config.threaded_mapping:
+            self.mapping.start()
+        self.stats = RuntimeStats()
+        self._t_last = time.perf_counter()
+        self._fps = 0.0
+
+    # -- the steps ----------------------------------------------------------------------------
+    def process(self, frame: StereoFrame) -> FrameResult:
+        """Run one frame through every step; never raises for a frame that cannot be tracked."""
+        return self._back(self._front(frame))
+
+    def process_stream(self, frames: Iterable[StereoFrame]) -> Iterator[FrameResult]:
+        """Results of ``frames`` in order, with the front end one frame ahead.
+
+        Reading, rectifying, masking, ORB extraction and stereo matching of frame ``k + 1``
+        run in a worker thread while frame ``k`` is tracked (OpenCV releases the GIL), so on two
+        cores the two halves overlap. Results are exactly those of :meth:`process`.
+        """
+        it = iter(frames)
+
+        def read_and_front() -> _Front | None:
+            t0 = time.perf_counter()
+            frame = next(it, None)
+            if frame is None:
+                return None
+            front = self._front(frame)
+            read_ms = (time.perf_counter() - t0) * 1e3 - sum(front.ms.values())
+            front.ms = {"read": read_ms, **front.ms}
+            return front
+
+        with ThreadPoolExecutor(1, thread_name_prefix="frontend") as pool:
+            fut = pool.submit(read_and_front)
+            while True:
+                front = fut.result()
+                if front is None:
+                    return
+                fut = pool.submit(read_and_front)
+                yield self._back(front)
+
+    def _front(self, frame: StereoFrame) -> _Front:
+        """rectify -> mask -> extract (+ drop dynamic keypoints) -> stereo match."""
+        ms: dict[str, float] = {}
+        t = time.perf_counter()
+        rect = self.rectifier.rectify(frame)
+        t = self._lap(ms, "rectify", t)
+        mask = self.masks.mask_for(rect)
+        t = self._lap(ms, "mask", t)
+        if self.config.mono:
+            kps, _ = self.frontend.process_mono(rect.left, mask)
+            slam_frame = Frame.from_mono(frame.index, frame.t_ns, kps, self.camera)
+            self._lap(ms, "extract", t)
+        else:
+            fr = self.frontend.process(rect.left, rect.right, mask)
+            slam_frame = Frame.from_stereo(frame.index, frame.t_ns, fr.stereo, self.camera)
+            ms["extract"] = fr.timings.extract_ms
+            ms["match"] = fr.timings.match_ms
+        return _Front(frame.index, frame.t_ns, rect.left.shape[:2], mask, slam_frame, ms)
+
+    def _back(self, front: _Front) -> FrameResult:
+        """track -> publish (+ save mask) -> outlier log."""
+        if self.mapping.error is not None:
+            raise RuntimeError("local mapping thread failed") from self.mapping.error
+        ms = front.ms
+        slam_frame, mask = front.frame, front.mask
+        t = time.perf_counter()
+        res = self.tracker.track(slam_frame)
+        t = self._lap(ms, "track", t)
+        self._publish(front.t_ns, res.state, res.map_id, res.T_world_cam, mask)
+        if self.mask_sink is not None:
+            self.mask_sink.write(front.t_ns, mask, front.shape)
+        t = self._lap(ms, "publish", t)
+        recovered = tuple(self._recovered_result(f, res.map_id) for f in res.recovered)
+        if self.outlier_log is not None:
+            self._log_in_order(slam_frame, res.state, res.map_id, res.T_world_cam,
+                               res.recovered)
+        self._lap(ms, "log", t)
+        self.stats.frames += 1
+        self.stats.tracked += int(res.T_world_cam is not None) + len(recovered)
+        self.stats.add(ms)
+        return FrameResult(
+            index=front.index, t_ns=front.t_ns, state=res.state, T_world_cam=res.T_world_cam,
+            map_id=res.map_id, n_keypoints=len(slam_frame), n_matches=res.n_matches,
+            n_inliers=res.n_inliers, new_keyframe=res.new_keyframe, timings_ms=ms,
+            event=res.event, recovered=recovered,
+        )
+
+    @staticmethod
+    def _recovered_result(f: Frame, map_id: int) -> FrameResult:
+        n_match = int((f.point_rows >= 0).sum())
+        return FrameResult(
+            index=f.index, t_ns=f.t_ns, state=TrackingState.OK, T_world_cam=f.T_world_cam,
+            map_id=map_id, n_keypoints=len(f), n_matches=n_match,
+            n_inliers=int(((f.point_rows >= 0) & ~f.outlier).sum()), new_keyframe=False,
+            timings_ms={},
+        )
+
+    @staticmethod
+    def _lap(ms: dict[str, float], name: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        ms[name] = (t1 - t0) * 1e3
+        return t1
+
+    def _publish(
+        self, t_ns: int, state: TrackingState, map_id: int, T: F64 | None, mask: BoolMask | None
+    ) -> None:
+        now = time.perf_counter()
+        dt = now - self._t_last
+        self._t_last = now
+        if dt > 0:
+            self._fps = 0.9 * self._fps + 0.1 * (1.0 / dt) if self._fps else 1.0 / dt
+        self.publisher.pose(t_ns, state.value, map_id, T)
+        if mask is not None:
+            self.publisher.mask(t_ns, mask, self.config.model_id)
+        self.publisher.status(self._fps, 0, state.value, self.config.model_id)
+
+    def _log_in_order(
+        self, f: Frame, state: TrackingState, map_id: int, T: F64 | None,
+        recovered: tuple[Frame, ...],
+    ) -> None:
+        """One record per frame, in input order. While a monocular map is being initialised,
+        records are held back: frames localised once the map exists are then written with
+        their pose and labels, the others as they were (state "initializing")."""
+        late = {r.index: r for r in recovered}
+        if state is TrackingState.INITIALIZING and self.config.mono:
+            self._held.append(f)
+            while len(self._held) > self.tracker.config.pending_frames:
+                old = self._held.pop(0)
+                self._log_outliers(old, TrackingState.INITIALIZING, map_id, None)
+            return
+        for h in self._held:
+            r = late.get(h.index)
+            if r is not None:
+                self._log_outliers(r, TrackingState.OK, map_id, r.T_world_cam)
+            else:
+                self._log_outliers(h, TrackingState.INITIALIZING, map_id, None)
+        self._held = []
+        self._log_outliers(f, state, map_id, T)
+
+    def _log_outliers(
+        self, f: Frame, state: TrackingState, map_id: int, T: F64 | None
+    ) -> None:
+        assert self.outlier_log is not None
+        kps = f.matched() if T is not None else np.zeros(0, np.intp)
+        self.outlier_log.write(
+            t_ns=f.t_ns, frame_index=f.index, map_id=map_id, state=state.value,
+            n_keypoints=len(f), T_world_cam=T, xy=f.keypoints.xy[kps],
+            point_id=f.point_uids[kps], octave=f.keypoints.octave[kps],
+            inlier=~f.outlier[kps], stereo=np.isfinite(f.u_right[kps]),
+        )
+
+    # -- end ----------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Finish mapping, write held-back log records, stop the worker threads (idempotent)."""
+        if self.outlier_log is not None:
+            for h in self._held:
+                self._log_outliers(h, TrackingState.INITIALIZING, self.map.map_id, None)
+        self._held = []
+        self.mapping.stop()
+        self.frontend.close()
+
+    def summary(self) -> dict[str, Any]:
+        """Counts, the mean milliseconds of every stage so far and the median of the last 4096."""
+        with self.map.lock:
+            n_kf = len(self.map.keyframes)
+            n_pts = self.map.points.n_alive
+        st = self.stats
+        return {
+            "frames": st.frames,
+            "tracked": st.tracked,
+            "keyframes": n_kf,
+            "map_points": n_pts,
+            "map_id": self.map.map_id,
+            "stage_ms": {k: v / max(st.frames, 1) for k, v in st.stage_sum_ms.items()},
+            "stage_ms_median": {k: float(np.median(v)) for k, v in st.stage_recent_ms.items()},
+            "state_changes": list(self.tracker.state_changes),
+            "mapping": {
+                "keyframes": self.mapping.stats.keyframes,
+                "ba_runs": self.mapping.stats.ba_runs,
+                "ba_ms_mean": float(np.mean(self.mapping.stats.ba_ms))
+                if self.mapping.stats.ba_ms else 0.0,
+                "points_created": self.mapping.stats.points_created,
+                "points_culled": self.mapping.stats.points_culled,
+            },
+        }

@@ -1,0 +1,268 @@
+"""Descriptor matching: projection search through a keypoint grid, and brute force.
+
+All searches are vectorised: candidate (query, keypoint) pairs are generated from a uniform
+grid of cells, Hamming distances are computed for all pairs at once (``np.bitwise_count`` on
+64-bit words), and the best match per query and then per keypoint is kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from edge.features.types import LEVEL_SCALE, N_LEVELS, SCALE_FACTOR
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+#: Descriptor distance above which nothing is a match (ORB-SLAM2 TH_HIGH).
+TH_HIGH: int = 100
+#: Stricter distance for matches that create points (ORB-SLAM2 TH_LOW).
+TH_LOW: int = 50
+
+
+def hamming(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> I64:
+    """Row-wise Hamming distance of two ``(m, 32)`` uint8 descriptor arrays -> ``(m,)``."""
+    if a.shape[0] == 0:
+        return np.zeros(0, np.int64)
+    x = np.ascontiguousarray(a).view(np.uint64) ^ np.ascontiguousarray(b).view(np.uint64)
+    return np.bitwise_count(x).sum(axis=1, dtype=np.int64)
+
+
+def hamming_matrix(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> I64:
+    """All-pairs Hamming distances ``(len(a), len(b))``."""
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return np.zeros((a.shape[0], b.shape[0]), np.int64)
+    x = np.ascontiguousarray(a).view(np.uint64)[:, None, :] ^ np.ascontiguousarray(b).view(
+        np.uint64
+    )[None, :, :]
+    return np.bitwise_count(x).sum(axis=2, dtype=np.int64)
+
+
+class KeypointGrid:
+    """Keypoints bucketed in square cells, for "which keypoints lie near (u, v)" queries."""
+
+    def __init__(self, xy: F64, width: int, height: int, cell_px: float = 16.0) -> None:
+        self.cell = float(cell_px)
+        self.ncx = max(1, int(np.ceil(width / self.cell)))
+        self.ncy = max(1, int(np.ceil(height / self.cell)))
+        cx = np.clip((xy[:, 0] // self.cell).astype(np.int64), 0, self.ncx - 1)
+        cy = np.clip((xy[:, 1] // self.cell).astype(np.int64), 0, self.ncy - 1)
+        cell_id = cy * self.ncx + cx
+        self.order = np.argsort(cell_id, kind="stable")
+        counts = np.bincount(cell_id, minlength=self.ncx * self.ncy)
+        self.start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self.count = counts.astype(np.int64)
+        self.xy = xy
+
+    def pairs_within(self, uv: F64, radius: F64) -> tuple[I64, I64]:
+        """``(query, keypoint)`` index pairs with ``|dx| <= r`` and ``|dy| <= r`` (a box).
+
+        ``uv``: ``(m, 2)`` query pixels; ``radius``: ``(m,)`` pixels.
+        """
+        m = uv.shape[0]
+        if m == 0 or self.xy.shape[0] == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        x0 = np.clip(np.floor((uv[:, 0] - radius) / self.cell), 0, self.ncx - 1).astype(np.int64)
+        x1 = np.clip(np.floor((uv[:, 0] + radius) / self.cell), 0, self.ncx - 1).astype(np.int64)
+        y0 = np.clip(np.floor((uv[:, 1] - radius) / self.cell), 0, self.ncy - 1).astype(np.int64)
+        y1 = np.clip(np.floor((uv[:, 1] + radius) / self.cell), 0, self.ncy - 1).astype(np.int64)
+        sx = x1 - x0 + 1
+        sy = y1 - y0 + 1
+        q_parts: list[I64] = []
+        c_parts: list[I64] = []
+        # queries are grouped by how many cells their box spans, so a few big boxes do not
+        # make every query scan as many cells as the biggest one
+        key = sx * 4096 + sy
+        for k in np.unique(key).tolist():
+            span_x, span_y = divmod(int(k), 4096)
+            g = np.flatnonzero(key == k)
+            ox, oy = np.meshgrid(np.arange(span_x), np.arange(span_y))
+            cx = x0[g, None] + ox.reshape(1, -1)
+            cy = y0[g, None] + oy.reshape(1, -1)
+            q_parts.append(np.repeat(g, span_x * span_y))
+            c_parts.append((cy * self.ncx + cx).reshape(-1))
+        q = np.concatenate(q_parts)
+        cells = np.concatenate(c_parts)
+        cnt = self.count[cells]
+        total = int(cnt.sum())
+        if total == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        qi = np.repeat(q, cnt)
+        offs = np.repeat(np.cumsum(cnt) - cnt, cnt)
+        within = np.arange(total) - offs
+        ki = self.order[np.repeat(self.start[cells], cnt) + within]
+        d = np.abs(self.xy[ki] - uv[qi])
+        keep = (d[:, 0] <= radius[qi]) & (d[:, 1] <= radius[qi])
+        return qi[keep].astype(np.int64), ki[keep].astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Matches:
+    """``k`` one-to-one matches: ``query`` indices, ``train`` indices and their distances."""
+
+    query: I64
+    train: I64
+    distance: I64
+
+    def __len__(self) -> int:
+        return int(self.query.shape[0])
+
+
+def best_unique(
+    qi: I64,
+    ki: I64,
+    dist: I64,
+    th: int,
+    ratio: float,
+    *,
+    level: NDArray[np.int32] | None = None,
+) -> Matches:
+    """Keep the best candidate per query (below ``th``, passing the ratio test), then the best
+    query per keypoint.
+
+    The ratio test ``best < ratio * second`` applies when the second-best candidate is on the
+    same pyramid ``level`` (per keypoint, indexed by ``ki``) as the best, or always when
+    ``level`` is None. ``ratio >= 1`` disables it.
+    """
+    if qi.shape[0] == 0:
+        e = np.zeros(0, np.int64)
+        return Matches(e, e, e)
+    # sort by (query, distance, keypoint) through one packed int64 key (faster than lexsort);
+    # ties go to the lower keypoint index, whatever the input order
+    key = (qi.astype(np.int64) << 30) | (np.clip(dist, 0, 511).astype(np.int64) << 21) | ki
+    order = np.argsort(key)
+    qs, ks, ds = qi[order], ki[order], dist[order]
+    first = np.ones(qs.shape[0], bool)
+    first[1:] = qs[1:] != qs[:-1]
+    idx_first = np.flatnonzero(first)
+    has_second = np.zeros(idx_first.shape[0], bool)
+    nxt = idx_first + 1
+    ok_n = nxt < qs.shape[0]
+    has_second[ok_n] = qs[nxt[ok_n]] == qs[idx_first[ok_n]]
+    best_q, best_k, best_d = qs[idx_first], ks[idx_first], ds[idx_first]
+    keep = best_d <= th
+    if ratio < 1.0:
+        sec = np.where(has_second, nxt, idx_first)
+        sec_d = ds[sec]
+        same = np.ones_like(has_second) if level is None else level[ks[sec]] == level[best_k]
+        fail = has_second & same & (best_d > ratio * sec_d)
+        keep &= ~fail
+    best_q, best_k, best_d = best_q[keep], best_k[keep], best_d[keep]
+    order = np.argsort((best_k << 30) | (np.clip(best_d, 0, 511) << 21) | best_q)
+    best_q, best_k, best_d = best_q[order], best_k[order], best_d[order]
+    first = np.ones(best_k.shape[0], bool)
+    first[1:] = best_k[1:] != best_k[:-1]
+    return Matches(best_q[first], best_k[first], best_d[first])
+
+
+def predict_level(dist: F64, ref_dist: F64, ref_octave: NDArray[np.int32]) -> NDArray[np.int32]:
+    """Pyramid level a point should be detected at from distance ``dist`` (ORB scale model)."""
+    max_d = ref_dist * LEVEL_SCALE[ref_octave]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lvl = np.ceil(np.log(max_d / np.maximum(dist, 1e-9)) / np.log(SCALE_FACTOR))
+    return np.clip(np.nan_to_num(lvl, nan=0.0), 0, N_LEVELS - 1).astype(np.int32)
+
+
+def match_brute_force(
+    desc_query: NDArray[np.uint8], desc_train: NDArray[np.uint8], th: int, ratio: float
+) -> Matches:
+    """Nearest-neighbour descriptor matching with a ratio test, one-to-one."""
+    if desc_query.shape[0] == 0 or desc_train.shape[0] < 2:
+        e = np.zeros(0, np.int64)
+        return Matches(e, e, e)
+    d, idx = cv2.batchDistance(
+        np.ascontiguousarray(desc_query),
+        np.ascontiguousarray(desc_train),
+        cv2.CV_32S,
+        normType=cv2.NORM_HAMMING,
+        K=2,
+    )
+    d = d.astype(np.int64)
+    idx = idx.astype(np.int64)
+    keep = (d[:, 0] <= th) & (d[:, 0] < ratio * d[:, 1]) & (idx[:, 0] >= 0)
+    q = np.flatnonzero(keep).astype(np.int64)
+    return best_unique(q, idx[keep, 0], d[keep, 0], th, 1.0)
+
+
+@dataclass(frozen=True)
+class ProjectionQuery:
+    """Map points to look for in a frame.
+
+    ``xyz (m, 3)`` world positions, ``descriptor (m, 32)``, ``ref_dist (m,)`` / ``ref_octave
+    (m,)`` the distance and level at which each was first seen (scale prediction), ``normal``
+    ``(m, 3)`` mean viewing direction or None (then no viewing-angle test).
+    """
+
+    xyz: F64
+    descriptor: NDArray[np.uint8]
+    ref_dist: F64
+    ref_octave: NDArray[np.int32]
+    normal: F64 | None = None
+
+
+def search_by_projection(
+    T_cam_world: F64,
+    query: ProjectionQuery,
+    *,
+    kp_xy: F64,
+    kp_octave: NDArray[np.int32],
+    kp_desc: NDArray[np.uint8],
+    kp_u_right: F64,
+    available: NDArray[np.bool_],
+    camera_fx_fy_cx_cy_bf: tuple[float, float, float, float, float],
+    image_size: tuple[int, int],
+    radius_px: float,
+    th: int = TH_HIGH,
+    ratio: float = 0.8,
+    grid: KeypointGrid | None = None,
+) -> tuple[Matches, NDArray[np.bool_]]:
+    """Project map points with a pose and match each to a free keypoint near its projection.
+
+    A point is *visible* when it projects inside the image, in front of the camera, within
+    its scale-invariance distance range and (with normals) seen at less than 60 degrees from
+    its mean viewing direction. Candidates are ``available`` keypoints inside a box of
+    ``radius_px * scale(predicted level)`` around the projection, on the predicted level or
+    next to it, and (stereo keypoints) with a right-image ``x`` within the same radius of the
+    predicted one. Returns the one-to-one matches (``query`` = point index, ``train`` =
+    keypoint index) and the ``(m,)`` visibility mask.
+    """
+    fx, fy, cx, cy, bf = camera_fx_fy_cx_cy_bf
+    w, h = image_size
+    Xc = query.xyz @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    z = Xc[:, 2]
+    front = z > 1e-6
+    zs = np.where(front, z, 1.0)
+    u = fx * Xc[:, 0] / zs + cx
+    v = fy * Xc[:, 1] / zs + cy
+    visible = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    center = -T_cam_world[:3, :3].T @ T_cam_world[:3, 3]
+    ray = query.xyz - center
+    dist = np.linalg.norm(ray, axis=1)
+    max_d = query.ref_dist * LEVEL_SCALE[query.ref_octave] * 1.2
+    min_d = query.ref_dist * LEVEL_SCALE[query.ref_octave] / LEVEL_SCALE[-1] * 0.8
+    visible &= (dist >= min_d) & (dist <= max_d)
+    if query.normal is not None:
+        cos = np.einsum("ij,ij->i", ray, query.normal) / np.maximum(dist, 1e-12)
+        visible &= cos >= 0.5
+    qv = np.flatnonzero(visible)
+    e = np.zeros(0, np.int64)
+    if qv.shape[0] == 0:
+        return Matches(e, e, e), visible
+    level = predict_level(dist[qv], query.ref_dist[qv], query.ref_octave[qv])
+    radius = radius_px * LEVEL_SCALE[level]
+    uv = np.stack([u[qv], v[qv]], axis=1)
+    if grid is None:
+        grid = KeypointGrid(kp_xy, w, h)
+    qi, ki = grid.pairs_within(uv, radius)
+    keep = available[ki] & (np.abs(kp_octave[ki] - level[qi]) <= 1)
+    ur_kp = kp_u_right[ki]
+    ur_pred = u[qv][qi] - bf / zs[qv][qi]
+    keep &= ~(np.isfinite(ur_kp) & (np.abs(ur_kp - ur_pred) > radius[qi]))
+    qi, ki = qi[keep], ki[keep]
+    d = hamming(query.descriptor[qv[qi]], kp_desc[ki])
+    found = best_unique(qi, ki, d, th, ratio, level=kp_octave)
+    return Matches(qv[found.query].astype(np.int64), found.train, found.distance), visible

@@ -1,0 +1,186 @@
+"""Pose-only optimisation with a robust cost and exact per-match inlier/outlier labels.
+
+The scheme follows ORB-SLAM2's motion-only bundle adjustment: 4 rounds of 10 Gauss-Newton
+(Levenberg-damped) iterations; a Huber kernel with ``delta = sqrt(chi2 threshold)`` in rounds
+1-3 and none in round 4; after every round *every* match (also those excluded before) is
+re-tested against the chi-square threshold of its kind (5.991 for a monocular observation with
+2 degrees of freedom, 7.815 for a stereo one with 3) and flagged inlier or outlier; the next
+round optimises over the inliers only. The flags after the last round are the labels the
+trainer learns from.
+
+Everything is vectorised: one ``(n, 3, 6)`` Jacobian per iteration, ``H = J^T W J`` by einsum.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge.slam.geometry import orthonormalize, se3_exp
+from edge.types import RectifiedCamera
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+#: 95% chi-square quantile, 2 degrees of freedom (u, v).
+CHI2_MONO: float = 5.991
+#: 95% chi-square quantile, 3 degrees of freedom (u, v, u_right).
+CHI2_STEREO: float = 7.815
+#: Rounds of optimisation, iterations per round (ORB-SLAM2: 4 x 10).
+ROUNDS: int = 4
+ITERATIONS: int = 10
+#: Fewer inlier edges than this stops the rounds early (the pose is then unreliable).
+MIN_EDGES: int = 10
+
+
+@dataclass(frozen=True)
+class PoseObservations:
+    """``n`` matches between map points and keypoints of one frame.
+
+    Attributes:
+        points_world: ``(n, 3)`` float64 map point positions.
+        uv: ``(n, 2)`` float64 keypoint pixels in the (rectified) left image.
+        u_right: ``(n,)`` float64 stereo ``x`` in the right image; NaN for a monocular
+            observation.
+        inv_sigma2: ``(n,)`` float64 information weight of the keypoint's pyramid level.
+    """
+
+    points_world: F64
+    uv: F64
+    u_right: F64
+    inv_sigma2: F64
+
+    def __len__(self) -> int:
+        return int(self.points_world.shape[0])
+
+
+@dataclass(frozen=True)
+class PoseResult:
+    """Outcome of :func:`optimize_pose`.
+
+    ``inlier``: ``(n,)`` bool, the label of every match after the last round; ``chi2``: ``(n,)``
+    its weighted squared error at the final pose; ``n_inliers`` the count of True.
+    """
+
+    T_cam_world: F64
+    inlier: NDArray[np.bool_]
+    chi2: F64
+    n_inliers: int
+
+
+def _residuals_and_jacobian(
+    T: F64, obs: PoseObservations, stereo: NDArray[np.bool_], cam: RectifiedCamera
+) -> tuple[F64, F64]:
+    """Residuals ``e = obs - proj`` ``(n, 3)`` (third row 0 for mono), ``de/dxi`` ``(n, 3, 6)``."""
+    Xc = obs.points_world @ T[:3, :3].T + T[:3, 3]
+    x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
+    z = np.where(z > 1e-6, z, 1e-6)
+    inv_z = 1.0 / z
+    u = cam.fx * x * inv_z + cam.cx
+    v = cam.fy * y * inv_z + cam.cy
+    ur = u - cam.bf * inv_z
+    e = np.zeros((Xc.shape[0], 3))
+    e[:, 0] = obs.uv[:, 0] - u
+    e[:, 1] = obs.uv[:, 1] - v
+    e[:, 2] = np.where(stereo, obs.u_right - ur, 0.0)
+    # d(proj)/dXc, rows u, v, ur
+    inv_z2 = inv_z * inv_z
+    dP = np.zeros((Xc.shape[0], 3, 3))
+    dP[:, 0, 0] = cam.fx * inv_z
+    dP[:, 0, 2] = -cam.fx * x * inv_z2
+    dP[:, 1, 1] = cam.fy * inv_z
+    dP[:, 1, 2] = -cam.fy * y * inv_z2
+    dP[:, 2, 0] = cam.fx * inv_z
+    dP[:, 2, 2] = -(cam.fx * x - cam.bf) * inv_z2
+    dP[:, 2, :] *= stereo[:, None]
+    # dXc/dxi = [I, -[Xc]x] for a left perturbation
+    J = np.empty((Xc.shape[0], 3, 6))
+    J[:, :, :3] = -dP
+    # -dP @ (-[X]x) = dP @ [X]x ; [X]x columns: c0=(0,z,-y), c1=(-z,0,x), c2=(y,-x,0)
+    J[:, :, 3] = dP[:, :, 1] * z[:, None] - dP[:, :, 2] * y[:, None]
+    J[:, :, 4] = -dP[:, :, 0] * z[:, None] + dP[:, :, 2] * x[:, None]
+    J[:, :, 5] = dP[:, :, 0] * y[:, None] - dP[:, :, 1] * x[:, None]
+    return e, J
+
+
+def edge_chi2(
+    T_cam_world: F64, obs: PoseObservations, cam: RectifiedCamera
+) -> tuple[F64, NDArray[np.bool_]]:
+    """Weighted squared error ``(n,)`` of every match at a pose, and whether it is in front."""
+    Xc = obs.points_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    front = Xc[:, 2] > 1e-6
+    inv_z = 1.0 / np.where(front, Xc[:, 2], 1e-6)
+    u = cam.fx * Xc[:, 0] * inv_z + cam.cx
+    v = cam.fy * Xc[:, 1] * inv_z + cam.cy
+    e2 = (obs.uv[:, 0] - u) ** 2 + (obs.uv[:, 1] - v) ** 2
+    stereo = np.isfinite(obs.u_right)
+    er = np.where(stereo, obs.u_right - (u - cam.bf * inv_z), 0.0)
+    return (e2 + er * er) * obs.inv_sigma2, front
+
+
+def _subset(obs: PoseObservations, idx: NDArray[np.intp]) -> PoseObservations:
+    return PoseObservations(obs.points_world[idx], obs.uv[idx], obs.u_right[idx],
+                            obs.inv_sigma2[idx])
+
+
+def optimize_pose(
+    T_cam_world: F64,
+    obs: PoseObservations,
+    cam: RectifiedCamera,
+    *,
+    rounds: int = ROUNDS,
+    iterations: int = ITERATIONS,
+) -> PoseResult:
+    """Refine a camera pose from 2D-3D matches and label every match inlier or outlier.
+
+    ``T_cam_world`` is the initial guess (4x4). Each round optimises over the matches that
+    passed the previous test (all of them in the first round), then re-tests every match.
+    Matches behind the camera at the final pose are outliers. With fewer than
+    :data:`MIN_EDGES` matches the pose is returned unchanged and the matches are labelled by
+    the chi-square test at that pose.
+    """
+    n = len(obs)
+    stereo = np.isfinite(obs.u_right)
+    th = np.where(stereo, CHI2_STEREO, CHI2_MONO)
+    T = orthonormalize(np.asarray(T_cam_world, dtype=np.float64))
+    if n < MIN_EDGES:
+        chi2, front = edge_chi2(T, obs, cam)
+        inlier = (chi2 <= th) & front
+        return PoseResult(T, inlier, chi2, int(inlier.sum()))
+    inlier = np.ones(n, dtype=bool)
+    chi2 = np.zeros(n)
+    for rnd in range(rounds):
+        robust = rnd < rounds - 1
+        idx = np.flatnonzero(inlier)
+        sub = _subset(obs, idx)
+        st = stereo[idx]
+        delta2 = th[idx]  # Huber delta^2 == threshold
+        for _ in range(iterations):
+            e, J = _residuals_and_jacobian(T, sub, st, cam)
+            w = sub.inv_sigma2
+            if robust:
+                c2 = (e * e).sum(axis=1) * w
+                w = np.where(c2 > delta2, w * np.sqrt(delta2 / np.maximum(c2, 1e-12)), w)
+            Jf = J.reshape(-1, 6)
+            Jw = Jf * np.repeat(w, 3)[:, None]
+            H = Jw.T @ Jf
+            g = Jw.T @ e.reshape(-1)
+            H[np.diag_indices(6)] *= 1.0 + 1e-6
+            H[np.diag_indices(6)] += 1e-9
+            try:
+                dx = np.asarray(-np.linalg.solve(H, g), dtype=np.float64)
+            except np.linalg.LinAlgError:
+                log.debug("pose optimisation: singular normal equations")
+                break
+            T = se3_exp(dx) @ T
+            if float(dx @ dx) < 1e-10:
+                break
+        chi2, front = edge_chi2(T, obs, cam)
+        inlier = (chi2 <= th) & front
+        if int(inlier.sum()) < MIN_EDGES:
+            break
+    return PoseResult(orthonormalize(T), inlier, chi2, int(inlier.sum()))
