@@ -119,8 +119,14 @@ def _check_motion(
     return n, X, good, parallax
 
 
+#: Smallest accepted parallax (degrees) of the 50th-smallest-parallax triangulated point. ORB-SLAM2
+#: uses 1.0; with the map refined by BA right after, 0.5 initialises 3-6x sooner on the easy_*
+#: samples (frames 5-9 instead of 6-31) at the same accuracy (ATE Sim3 7-9 mm): BENCHMARKS.md.
+MIN_PARALLAX_DEG = 0.5
+
+
 def reconstruct_two_view(p1: F64, p2: F64, K: F64, min_points: int = 50,
-                         min_parallax_deg: float = 1.0) -> TwoViewResult | None:
+                         min_parallax_deg: float = MIN_PARALLAX_DEG) -> TwoViewResult | None:
     """Relative motion and points from ``n`` pixel correspondences ``p1``, ``p2`` ``(n, 2)``."""
     if p1.shape[0] < 8:
         return None
