@@ -13,6 +13,7 @@ frame for frame 0); ``imu`` is None when the recording has no ``imu.csv``.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import mmap
 import tempfile
@@ -137,7 +138,10 @@ class _Blobs:
 
     def close(self) -> None:
         if self._map is not None:
-            self._map.close()
+            # A frame may still view the map (a record read without a copy, or one in flight in
+            # the runtime's worker thread); then the map is released with the last such frame.
+            with contextlib.suppress(BufferError):
+                self._map.close()
             self._map = None
         self._fh.close()
 

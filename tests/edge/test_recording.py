@@ -213,3 +213,18 @@ def test_bad_groundtruth_and_corrupt_record(tmp_path: Path) -> None:
         fh.write(b"\0" * 64)  # overwrite the first PNG's signature
     with RecordingReader(rec) as r, pytest.raises(RecordingError, match=r"frame 0 .*corrupt png"):
         r[0]
+
+
+def test_closing_while_a_frame_still_views_the_data_is_safe(tmp_path: Path) -> None:
+    """A record can be read without a copy (gray8), or be in flight in the runtime's worker
+    thread, when the run stops: closing the reader must neither fail nor break that frame."""
+    cal = rectified_calibration(32, 24)
+    written = list(frames(cal, 2, with_truth=False))
+    with RecordingWriter(tmp_path / "r", cal, encoding="gray8") as w:
+        for f in written:
+            w.write(f)
+    reader = RecordingReader(tmp_path / "r")
+    raw = reader._frames.view(0, 32)  # a zero-copy view into the memory map
+    expected = raw.copy()
+    reader.close()
+    assert np.array_equal(raw, expected)
