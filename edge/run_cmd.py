@@ -24,6 +24,7 @@ from tqdm import tqdm
 from edge.calib.rectify import Rectifier
 from edge.cli_util import run_with_error_boundary, setup_logging
 from edge.errors import InputError
+from edge.ground_truth import GroundTruthTally
 from edge.mask.base import MaskProvider, NullMask
 from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
@@ -219,7 +220,8 @@ def run(args: argparse.Namespace) -> int:
         if args.replay is not None and not args.loop:
             n_src = len(source)  # type: ignore[arg-type]
             total = min(n_src, args.max_frames or n_src)
-        frames: Iterable[StereoFrame] = frames_of(source, args.loop)
+        tally = GroundTruthTally()
+        frames: Iterable[StereoFrame] = tally.watch(frames_of(source, args.loop))
         if recorder is not None:
             frames = recorded(frames, recorder)
         interrupted = False
@@ -229,6 +231,9 @@ def run(args: argparse.Namespace) -> int:
                 stream = runtime.process_stream(until_stopped(frames, stop))
                 for count, r in enumerate(stream, start=1):
                     _write_pose(traj, r)
+                    for q in (*r.recovered, r):
+                        if q.T_world_cam is not None:
+                            tally.tracked(q.t_ns, q.T_world_cam)
                     if count == 1:
                         notifier.ready(f"{r.state.value}")
                     notifier.tick()
@@ -246,6 +251,9 @@ def run(args: argparse.Namespace) -> int:
         print(format_summary(what, kind, rectifier, runtime.summary(), mono=args.mono,
                              elapsed=elapsed, interrupted=interrupted,
                              stopped_by=stop.reason if stop.requested else None))
+        gt_line = tally.summary_line(args.mono)
+        if gt_line is not None:
+            print(gt_line)
     return 130 if interrupted else 0
 
 

@@ -33,7 +33,8 @@ def test_writes_trajectory_outlier_log_masks_and_a_summary(
     assert sorted(p.name for p in masks.iterdir()) == sorted(f"{t}.png" for t in t_in)
     out = capsys.readouterr().out
     assert f"tracked    {len(t_in)} / {len(t_in)} frames (100.0 %)" in out
-    for word in ("frames/s", "keyframes", "map points", "extract", "track", "read"):
+    for word in ("frames/s", "keyframes", "map points", "extract", "track", "read",
+                 "ground truth: ATE"):
         assert word in out
     # the saved masks work as --mask DIR
     traj2 = tmp_path / "t2.txt"
