@@ -32,7 +32,6 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import cv2
@@ -217,12 +216,6 @@ class MyntEyeSource(StereoSource):
             self._capture.release()
             self._capture = None
 
-    def __enter__(self) -> MyntEyeSource:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.close()
 
 
 def open_capture_v4l2(device: int | str, mode: Mode, pixel_format: str = "yuyv",

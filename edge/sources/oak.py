@@ -20,7 +20,6 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterator
 from datetime import timedelta
-from types import TracebackType
 from typing import Any
 
 import numpy as np
@@ -178,12 +177,6 @@ class OakSource(StereoSource):
                 except RuntimeError as exc:
                     logger.debug("%s: %s() failed on close: %s", self.name, method, exc)
 
-    def __enter__(self) -> OakSource:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.close()
 
 
 def open_oak(size: tuple[int, int] = DEFAULT_SIZE, fps: float = 30.0,

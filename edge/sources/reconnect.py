@@ -20,7 +20,6 @@ import logging
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from types import TracebackType
 from typing import Literal
 
 import numpy as np
@@ -188,9 +187,3 @@ class ReconnectingSource(StereoSource):
             self._current.close()
             self._current = None
 
-    def __enter__(self) -> ReconnectingSource:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.close()
