@@ -1,27 +1,178 @@
-"""``edge-train``: the offline trainer.
+"""``edge-train REC [REC ...] --out models/NAME.onnx``: the offline trainer.
 
-The trainer (harvest outliers, sliding windows, masks, propagation, training, ONNX export) is not
-built yet; until it is, this command says so and exits with status 2 instead of pretending.
+From one monocular recording per dynamic object (the object first still, then moving) to a
+quantised ONNX mask network and its manifest (docs/mask_model.md), with no manual labels:
+harvest the SLAM's outliers over ``--runs`` runs, find the windows whose outlier score drops,
+refine them into masks, propagate the masks over each recording, train, export. Every step's
+files are in ``--work`` (default ``work/NAME``) and reused on a rerun when their inputs did not
+change.
+
+After the export, and only then, recordings that carry ground-truth masks are used to *measure*
+each step and the network (``bench.trainer_eval``); the figures go into the manifest. The
+training itself never reads ground truth.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from edge.cli_util import run_with_error_boundary, setup_logging
+from edge.errors import InputError
+
+PROG = "edge-train"
+log = logging.getLogger(__name__)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Offline trainer: SLAM outliers -> dynamic-object masks -> ONNX network "
+                    "(fp32 + int8) and manifest. One recording per dynamic object.")
+    p.add_argument("recordings", nargs="+", type=Path, metavar="REC",
+                   help="native recordings or EuRoC folders, one per dynamic object")
+    p.add_argument("--out", type=Path, required=True, metavar="models/NAME.onnx",
+                   help="the fp32 model; NAME.int8.onnx and NAME.json are written beside it")
+    p.add_argument("--runs", type=int, default=5, metavar="N",
+                   help="SLAM runs per recording whose labels are merged (default 5)")
+    p.add_argument("--jobs", type=int, default=0, metavar="N",
+                   help="SLAM runs at once (default: the number of CPU cores)")
+    p.add_argument("--work", type=Path, metavar="DIR",
+                   help="work folder holding every step's outputs (default work/NAME)")
+    p.add_argument("--procedure", choices=["superimpose", "union"], default="superimpose",
+                   help="superimpose: one net per object, masks superimposed, a final net "
+                        "(the paper; default); union: one net on all propagated masks")
+    p.add_argument("--steps", type=int, metavar="N",
+                   help="training steps of the final network (default 700)")
+    p.add_argument("--steps-per-object", type=int, metavar="N",
+                   help="training steps of each per-object network (default 300)")
+    p.add_argument("--device", choices=["cpu", "cuda"], default="cpu",
+                   help="where to train (default cpu)")
+    p.add_argument("--no-int8", action="store_true", help="skip the int8 model")
+    p.add_argument("--evaluate", type=Path, nargs="*", default=[], metavar="REC",
+                   help="recordings with ground-truth masks the network never saw, measured "
+                        "after the export (IoU, false-positive area) into the manifest")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    return p
+
+
+def check_out(out: Path) -> str:
+    """The model's NAME; one clear error for an unusable ``--out``."""
+    if out.suffix != ".onnx" or out.name.endswith(".int8.onnx"):
+        raise InputError(out, "--out must name the fp32 model file, NAME.onnx")
+    if out.is_dir():
+        raise InputError(out, "--out is a folder; give the model file, NAME.onnx")
+    parent = out.parent if str(out.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        probe = parent / f".{out.stem}.write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise InputError(parent, f"--out: cannot write here ({e.strerror})") from None
+    return out.stem
+
+
+def check_recordings(recs: list[Path]) -> None:
+    from edge.sources.replay import replay_kind
+
+    for r in recs:
+        replay_kind(r)  # one clear RecordingError when it is not a recording
+
+
+class Bars:
+    """One tqdm bar per (step, recording), closed when it completes."""
+
+    def __init__(self) -> None:
+        self._bars: dict[tuple[str, str], Any] = {}
+
+    def __call__(self, step: str, rec: str, done: int, total: int) -> None:
+        from tqdm import tqdm
+
+        key = (step, rec)
+        bar = self._bars.get(key)
+        if bar is None:
+            bar = tqdm(total=total, desc=f"{step} {rec}".strip(), unit="", leave=True,
+                       file=sys.stderr, mininterval=0.5)
+            self._bars[key] = bar
+        bar.total = total
+        bar.n = done
+        bar.refresh()
+        if done >= total:
+            bar.close()
+
+    def close(self) -> None:
+        for b in self._bars.values():
+            b.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from training_offline.pipeline import TrainerConfig, masks_for_recording, unique_names
+
+    name = check_out(args.out)
+    check_recordings(args.recordings)
+    check_recordings(args.evaluate)
+    if args.runs < 1:
+        raise InputError(None, f"--runs must be at least 1, got {args.runs}")
+    cfg = TrainerConfig(runs=args.runs, jobs=args.jobs, procedure=args.procedure,
+                        device=args.device, int8=not args.no_int8)
+    if args.steps is not None:
+        cfg = dataclasses.replace(cfg, steps_final=max(1, args.steps))
+    if args.steps_per_object is not None:
+        cfg = dataclasses.replace(cfg, steps_per_object=max(1, args.steps_per_object))
+    work = args.work or Path("work") / name
+    work.mkdir(parents=True, exist_ok=True)
+    bars = Bars()
+    t0 = time.perf_counter()
+    try:
+        results, keys = [], []
+        for rec, rname in zip(args.recordings, unique_names(args.recordings), strict=True):
+            res, key = masks_for_recording(rec, rname, work, cfg, bars)
+            results.append(res)
+            keys.append(key)
+        t_masks = time.perf_counter() - t0
+        from training_offline.fit import fit
+
+        net, info = fit(results, keys, cfg, work, bars)
+        t_train = time.perf_counter() - t0 - t_masks
+        from training_offline.publish import publish_model
+
+        manifest = publish_model(net, cfg, name, args.out, results, info, args.evaluate, work,
+                                 argv=sys.argv, seconds={"masks": t_masks, "train": t_train})
+    finally:
+        bars.close()
+    total = time.perf_counter() - t0
+    print(f"trained {manifest['model_id']} from {len(results)} recording(s) in {total:.0f} s "
+          f"(work folder {work})")
+    for r in results:
+        s = r.summary
+        print(f"  {r.name}: {s['windows_fired']} dynamic windows, {s['events']} event(s), "
+              f"{len(s['anchor_frames'])} refined frames, masks on {s['masked_frames']} / "
+              f"{s['frames']} frames")
+    lat = manifest["latency_ms"]
+    files = manifest["files"]
+    print(f"  wrote {args.out} ({files['fp32']['bytes'] / 1e6:.2f} MB, {lat['fp32']:.2f} ms)"
+          + (f", {args.out.with_suffix('.int8.onnx')} ({files['int8']['bytes'] / 1e6:.2f} MB, "
+             f"{lat['int8']:.2f} ms)" if "int8" in files else "")
+          + f" and {args.out.with_suffix('.json')}")
+    ev = manifest["metrics"].get("evaluation")
+    if ev:
+        for rname, m in ev.items():
+            print(f"  {rname}: IoU {m['iou_fp32']:.3f} (int8 {m.get('iou_int8', float('nan')):.3f})"
+                  f", false-positive area {100 * m['fp_area_fp32']:.2f} %")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="edge-train",
-        description="Offline trainer: SLAM outliers -> dynamic-object masks -> ONNX network.",
-    )
-    parser.parse_args(argv)
-    print(
-        "edge-train: error: the trainer is not implemented yet (it needs the SLAM's outlier "
-        "log first); nothing was done",
-        file=sys.stderr,
-    )
-    return 2
+    args = build_parser().parse_args(argv)
+    setup_logging(args.verbose)
+    return run_with_error_boundary(lambda: run(args), PROG)
 
 
 if __name__ == "__main__":

@@ -102,7 +102,7 @@ def node_liveliness_keyexpr(
             f"{mangle(namespace)}/{mangle(node)}")
 
 
-def publisher_liveliness_keyexpr(  # noqa: PLR0917
+def publisher_liveliness_keyexpr(
     domain_id: int, zid: str, node_id: int, entity_id: int, node: str, topic: str, *,
     dds_type: str = POSE_STAMPED_DDS_TYPE, type_hash: str = POSE_STAMPED_TYPE_HASH,
     qos: str = DEFAULT_QOS_KEYEXPR, namespace: str = "/", enclave: str = "/",

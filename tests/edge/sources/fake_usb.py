@@ -95,7 +95,7 @@ class FakeBackend(usb.backend.IBackend):
     def close_device(self, dev_handle: FakeDevice) -> None:
         return None
 
-    def ctrl_transfer(  # noqa: PLR0917 (pyusb IBackend signature)
+    def ctrl_transfer(
             self, dev_handle: FakeDevice, bmRequestType: int, bRequest: int,
                       wValue: int, wIndex: int, data: Any, timeout: int) -> int:
         if bRequest != GET_DESCRIPTOR or (wValue >> 8) != DESC_TYPE_STRING:

@@ -1,0 +1,163 @@
+"""Measure the trainer against ground truth: each mask-creation step and the exported network.
+
+The trainer never reads ground truth; this module does, after the fact, from a finished work
+folder and the recordings' own masks (rectified like the images the trainer saw).
+
+Definitions (per recording):
+
+* windows: frames with a fired window; of those, frames where one touches the object, frames
+  fired before the object moves, windows that touch no object pixel;
+* box IoU: each event's merged box on its central frame against the object's bounding box;
+* refined / propagated IoU: the mean over frames of ``|M ∩ G| / |M ∪ G|``, on frames where the
+  object is visible (``G`` not empty); a frame the step gave no mask counts 0; propagated IoU is
+  split before / after the object starts to move (metadata ``first_moving_frame``, synthetic
+  recordings);
+* network: the same mean IoU of the thresholded network output, and the false-positive area,
+  the mean fraction of the image marked dynamic outside ``G``.
+
+``python -m bench.trainer_eval --work work/dynamic REC ...`` prints the step table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge.calib.rectify import Rectifier
+from edge.sources.replay import open_replay
+
+BoolMap = NDArray[np.bool_]
+U8 = NDArray[np.uint8]
+
+
+def iou(a: BoolMap, b: BoolMap) -> float:
+    u = int((a | b).sum())
+    return 1.0 if u == 0 else float((a & b).sum()) / u
+
+
+def ground_truth(rec: Path) -> tuple[list[BoolMap | None], list[U8], int | None]:
+    """Rectified GT masks (None where the recording has none), rectified left images and the
+    first moving frame (when the metadata says)."""
+    src = open_replay(rec)
+    try:
+        rect = Rectifier(src.calibration, src.rectification)
+        masks: list[BoolMap | None] = []
+        images: list[U8] = []
+        for i in range(len(src)):
+            f = rect.rectify(src[i])
+            masks.append(None if f.gt_mask is None else np.asarray(f.gt_mask, bool))
+            images.append(np.ascontiguousarray(f.left))
+        meta = getattr(src, "metadata", {}) or {}
+        scene = meta.get("scene", {}) if isinstance(meta, dict) else {}
+        first = scene.get("first_moving_frame") if isinstance(scene, dict) else None
+        if first is None and isinstance(scene, dict) and scene.get("dynamic") is False:
+            first = None
+        return masks, images, None if first is None else int(first)
+    finally:
+        src.close()
+
+
+def _bbox_mask(shape: tuple[int, int], box: Sequence[int]) -> BoolMap:
+    m = np.zeros(shape, bool)
+    x0, y0, x1, y1 = (int(v) for v in box)
+    m[y0:y1, x0:x1] = True
+    return m
+
+
+def _gt_bbox(g: BoolMap) -> BoolMap:
+    ys, xs = np.nonzero(g)
+    return _bbox_mask(g.shape, (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1))
+
+
+def mean_iou(pred: dict[int, BoolMap], gt: list[BoolMap | None], frames: Sequence[int]
+             ) -> float | None:
+    vals = []
+    for i in frames:
+        g = gt[i]
+        if g is None or not g.any():
+            continue
+        m = pred.get(i)
+        vals.append(0.0 if m is None else iou(m, g))
+    return float(np.mean(vals)) if vals else None
+
+
+def step_metrics(work: Path, name: str, rec: Path) -> dict[str, Any]:
+    """The per-step figures of one training recording."""
+    from training_offline.masks_io import load_masks
+
+    gt, _, first = ground_truth(rec)
+    n = len(gt)
+    out: dict[str, Any] = {"frames": n, "first_moving_frame": first}
+    with np.load(work / "windows" / name / "windows.npz") as z:
+        dyn = np.asarray(z["dynamic"])
+    fired = sorted({int(i) for i in dyn[:, 0]})
+    hit_frames, miss_windows = set(), 0
+    for f, x0, y0, x1, y1 in dyn:
+        g = gt[int(f)]
+        if g is not None and g[y0:y1, x0:x1].any():
+            hit_frames.add(int(f))
+        else:
+            miss_windows += 1
+    out["windows"] = {
+        "fired": len(dyn), "frames_fired": len(fired), "frames_hit": len(hit_frames),
+        "frames_fired_before_motion": sum(1 for f in fired if first is not None and f < first),
+        "windows_off_object": miss_windows,
+        "first_hit_frame": min(hit_frames) if hit_frames else None}
+    events = json.loads((work / "refine" / name / "events.json").read_text())
+    box_ious = []
+    for ev in events:
+        c = int(ev["central"])
+        g = gt[c]
+        if g is not None and g.any():
+            box_ious.append(iou(_bbox_mask(g.shape, ev["boxes"][str(c)]), _gt_bbox(g)))
+    out["box_iou"] = float(np.mean(box_ious)) if box_ious else None
+    anchors = load_masks(work / "refine" / name / "anchors.npz")
+    out["refined_iou"] = mean_iou(anchors, gt, sorted(anchors))
+    out["refined_frames"] = len(anchors)
+    prop = load_masks(work / "propagate" / name / "masks.npz")
+    split = first if first is not None else n
+    out["propagated_iou"] = {"all": mean_iou(prop, gt, range(n)),
+                             "before_motion": mean_iou(prop, gt, range(split)),
+                             "after_motion": mean_iou(prop, gt, range(split, n))}
+    out["propagated_frames"] = len(prop)
+    return out
+
+
+def network_metrics(predict: Callable[[U8], NDArray[np.float32]], rec: Path, threshold: float
+                    ) -> dict[str, Any]:
+    """Mean IoU and false-positive area of a predictor (full image -> probability map)."""
+    gt, images, _ = ground_truth(rec)
+    ious, fps = [], []
+    for g, im in zip(gt, images, strict=True):
+        m = predict(im) > threshold
+        if g is None:
+            continue
+        if g.any():
+            ious.append(iou(m, g))
+        fps.append(float((m & ~g).mean()))
+    return {"iou": float(np.mean(ious)) if ious else None,
+            "fp_area": float(np.mean(fps)) if fps else None, "frames": len(images),
+            "frames_with_object": len(ious)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.trainer_eval",
+                                 description="The trainer's per-step figures against GT.")
+    ap.add_argument("--work", type=Path, required=True)
+    ap.add_argument("recordings", nargs="+", type=Path)
+    args = ap.parse_args(argv)
+    from training_offline.pipeline import unique_names
+
+    for rec, name in zip(args.recordings, unique_names(args.recordings), strict=True):
+        print(name, json.dumps(step_metrics(args.work, name, rec)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

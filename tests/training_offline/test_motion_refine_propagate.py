@@ -1,0 +1,111 @@
+"""Motion residuals, the refine step's segmenter and mask propagation, with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.training_offline.synthetic import H, K, W, moving_square_video
+from training_offline.harvest import Harvest
+from training_offline.motion import PairGeometry, dense_motion, point_motion
+from training_offline.propagate import PropagateParams, propagate, select_anchors
+from training_offline.refine import (
+    Event,
+    RefineParams,
+    group_events,
+    merge_boxes,
+    refine_event,
+)
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum()) / max(1, int((a | b).sum()))
+
+
+def test_epipolar_residual_is_zero_for_static_points_and_large_for_moving_ones() -> None:
+    rng = np.random.default_rng(0)
+    P = np.c_[rng.uniform(-2, 2, 50), rng.uniform(-1, 1, 50), rng.uniform(3, 9, 50)]
+    Ta = np.eye(4)
+    Tb = np.eye(4)
+    Tb[:3, 3] = [0.2, 0.01, 0.05]  # the camera moves sideways (world from camera b)
+
+    def proj(T: np.ndarray, X: np.ndarray) -> np.ndarray:
+        Xc = (X - T[:3, 3]) @ T[:3, :3]
+        p = Xc @ K.T
+        return p[:, :2] / p[:, 2:3]
+
+    g = PairGeometry.from_poses(K, Ta, Tb)
+    assert g.F is not None
+    xa, xb = proj(Ta, P), proj(Tb, P)
+    assert np.abs(g.residual(xa, xb)).max() < 1e-6
+    moved = xb + np.array([0.0, 4.0])  # moving across the (horizontal) epipolar lines
+    assert (g.residual(xa, moved) > 3.0).all()
+
+
+def test_pure_rotation_uses_the_homography() -> None:
+    g = PairGeometry.from_poses(K, np.eye(4), np.eye(4))
+    assert g.F is None
+    x = np.array([[100.0, 100.0]])
+    assert g.residual(x, x + np.array([3.0, 4.0]))[0] == pytest.approx(5.0)
+
+
+def test_point_and_dense_motion_find_the_moving_square() -> None:
+    frames, masks = moving_square_video()
+    g = PairGeometry.from_poses(K, np.eye(4), np.eye(4))
+    res, ok = dense_motion(g, frames[15], frames[18])
+    inside, outside = masks[15] & ok, ~masks[15] & ok
+    assert np.median(res[inside]) > 5.0
+    assert np.median(res[outside]) < 0.5
+    pts = np.array([[330.0, 180.0], [100.0, 100.0], [500.0, 300.0]])
+    pres, pok = point_motion(g, frames[15], frames[18], pts)
+    assert pok.all() and pres[0] > 5.0 and (pres[1:] < 0.5).all()
+    # before the onset nothing moves
+    res0, ok0 = dense_motion(g, frames[2], frames[5])
+    assert np.median(res0[ok0 & masks[2]]) < 0.5
+
+
+def _still_harvest(n: int) -> Harvest:
+    T = np.tile(np.eye(4), (n, 1, 1))
+    return Harvest(frame_index=np.arange(n), t_ns=np.arange(n), map_id=np.zeros(n, np.int64),
+                   T_world_cam=T, offsets=np.zeros(n + 1, np.int64),
+                   xy=np.zeros((0, 2), np.float32), inlier=np.zeros(0, bool), K=K, width=W,
+                   height=H, runs=1, min_runs=1)
+
+
+def test_merge_boxes_and_events() -> None:
+    win = np.array([[0, 0, 10, 10], [5, 5, 20, 20], [50, 50, 60, 60]])
+    boxes = sorted(merge_boxes(win))
+    assert boxes == [(0, 0, 20, 20, 2), (50, 50, 60, 60, 1)]
+    dyn = np.array([[3, 0, 0, 10, 10], [4, 2, 2, 12, 12], [4, 100, 100, 110, 110],
+                    [20, 0, 0, 10, 10]])
+    evs = group_events(dyn, max_gap=3)
+    assert len(evs) == 3
+    assert sorted(evs[0].boxes) == [3, 4]
+
+
+def test_refine_segments_the_moving_object_and_propagation_reaches_every_frame() -> None:
+    frames, masks = moving_square_video(n=24, onset=12)
+    hv = _still_harvest(len(frames))
+    ev = Event({15: (260, 110, 420, 260)}, {15: 5})
+    refine_event(hv, frames.__getitem__, ev, rate_hz=20.0,
+                 p=RefineParams(max_frames_per_event=5),
+                 moving=np.zeros(0, bool))
+    assert ev.masks, "the motion check found the moving square"
+    for i, m in ev.masks.items():
+        assert _iou(m, masks[i]) > 0.7, i
+    anchors = select_anchors(ev.masks)
+    prop = propagate(anchors, frames.__getitem__, len(frames), PropagateParams())
+    assert len(prop) == len(frames)
+    ious = [_iou(prop[i], masks[i]) for i in range(len(frames))]
+    # the still square before the onset is masked too
+    assert min(ious[:12]) > 0.7, ious
+    assert np.mean(ious) > 0.8, ious
+
+
+def test_refine_finds_nothing_where_nothing_moves() -> None:
+    frames, _ = moving_square_video(n=24, onset=40)  # never moves within the video
+    hv = _still_harvest(len(frames))
+    ev = Event({10: (260, 110, 420, 260)}, {10: 5})
+    refine_event(hv, frames.__getitem__, ev, rate_hz=20.0, p=RefineParams(),
+                 moving=np.zeros(0, bool))
+    assert ev.masks == {}

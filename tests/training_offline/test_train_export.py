@@ -1,0 +1,105 @@
+"""Training, ONNX export (fp32 vs PyTorch, int8 vs fp32) and the manifest, on a task whose
+answer is known: a bright textured disc (dynamic) on a dark textured background."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.training_offline.synthetic import textured
+from training_offline.dataset import AugmentParams, Sample, augment
+from training_offline.export import (
+    calibration_tensors,
+    export_fp32,
+    export_int8,
+    latency_ms,
+    manifest,
+    onnx_infer,
+    session,
+)
+from training_offline.train import TrainParams, infer, train_net
+from training_offline.workdir import file_sha256
+
+
+def _disc_frames(n: int, seed: int) -> list[Sample]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        bg = (textured(192, 320, seed + k, 8) // 3).astype(np.uint8)
+        obj = (150 + textured(192, 320, seed + 50 + k, 3) // 3).astype(np.uint8)
+        yy, xx = np.mgrid[0:192, 0:320]
+        cx, cy, r = rng.uniform(60, 260), rng.uniform(50, 140), rng.uniform(20, 40)
+        m = (xx - cx) ** 2 + (yy - cy) ** 2 < r * r
+        out.append(Sample(np.where(m, obj, bg).astype(np.uint8), m))
+    return out
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum()) / max(1, int((a | b).sum()))
+
+
+P = TrainParams(input_w=160, input_h=96, width=8, steps=120, batch=8, lr=5e-3, view=1.0)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path, Path]:
+    net = train_net(_disc_frames(24, 0), P)
+    d = tmp_path_factory.mktemp("export")
+    fp32, int8 = d / "m.onnx", d / "m.int8.onnx"
+    export_fp32(net, P, fp32)
+    export_int8(fp32, int8, calibration_tensors([s.image for s in _disc_frames(8, 7)], P))
+    return net, fp32, int8
+
+
+def test_augment_keeps_image_and_mask_aligned() -> None:
+    s = _disc_frames(1, 3)[0]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        img, m = augment(s, 96, 64, rng, AugmentParams(max_noise=0.0, brightness=0.0,
+                                                       contrast=(1.0, 1.0), blur_p=0.0))
+        assert img.shape == (64, 96) and m.shape == (64, 96)
+        if m.any() and (~m.astype(bool)).any():
+            # the disc is the bright part: mean inside well above mean outside
+            assert img[m > 0].mean() > img[m == 0].mean() + 40
+
+
+def test_the_network_learns_the_task(trained: tuple[object, Path, Path]) -> None:
+    net, _, _ = trained
+    test = _disc_frames(6, 99)
+    probs = infer(net, [s.image for s in test], P)  # type: ignore[arg-type]
+    ious = [_iou(p > 0.5, s.mask) for p, s in zip(probs, test, strict=True)]
+    assert np.mean(ious) > 0.7, ious
+
+
+def test_onnx_matches_pytorch_and_int8_matches_fp32(trained: tuple[object, Path, Path]) -> None:
+    net, fp32, int8 = trained
+    test = _disc_frames(6, 123)
+    images = [s.image for s in test]
+    torch_p = infer(net, images, P)  # type: ignore[arg-type]
+    f32 = onnx_infer(session(fp32), images, P)
+    i8 = onnx_infer(session(int8), images, P)
+    assert max(float(np.abs(a - b).max()) for a, b in zip(torch_p, f32, strict=True)) < 1e-4
+    iou_f = np.mean([_iou(p > 0.5, s.mask) for p, s in zip(f32, test, strict=True)])
+    iou_q = np.mean([_iou(p > 0.5, s.mask) for p, s in zip(i8, test, strict=True)])
+    assert abs(iou_f - iou_q) < 0.03, (iou_f, iou_q)
+    sess = session(fp32)
+    assert [i.name for i in sess.get_inputs()] == ["image"]
+    assert list(sess.get_inputs()[0].shape) == [1, 1, P.input_h, P.input_w]
+    assert [o.name for o in sess.get_outputs()] == ["prob_dynamic"]
+    assert latency_ms(fp32, P, runs=3) > 0
+    assert int8.stat().st_size < fp32.stat().st_size
+
+
+def test_manifest_follows_the_contract(trained: tuple[object, Path, Path]) -> None:
+    _, fp32, int8 = trained
+    man = manifest("m", fp32, int8, P, 0.5, {"recordings": []}, {}, {"fp32": 1.0})
+    assert man["format"] == "edge.mask-model/1"
+    assert man["model_id"] == "m-" + file_sha256(fp32)[:8]
+    assert man["files"]["int8"]["sha256"] == file_sha256(int8)
+    assert man["input"] == {"name": "image", "height": 96, "width": 160, "channels": 1,
+                            "layout": "NCHW", "dtype": "float32"}
+    assert man["output"]["name"] == "prob_dynamic"
+    json.dumps(man)

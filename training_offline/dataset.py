@@ -1,0 +1,83 @@
+"""Training samples: a recording's frames with their propagated masks, augmented.
+
+One recording per object is little data, and the network must recognise the object at any size
+and place, on any camera: each sample is a random crop (half of them zoomed on the object, up to
+``max_zoom`` times, so a far object seen while training is also learnt close up), resized to the
+network's input, flipped, with brightness/contrast, blur and sensor noise drawn at random.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+U8 = NDArray[np.uint8]
+BoolMap = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class AugmentParams:
+    max_zoom: float = 6.0
+    zoom_fraction: float = 0.5
+    aspect_range: tuple[float, float] = (1.45, 1.85)
+    contrast: tuple[float, float] = (0.6, 1.4)
+    brightness: float = 30.0
+    blur_p: float = 0.3
+    max_noise: float = 4.0
+
+
+@dataclass(frozen=True)
+class Sample:
+    image: U8
+    mask: BoolMap
+
+
+def resize_input(image: U8, width: int, height: int) -> U8:
+    """The network's view of a grey image (what the runtime does too: INTER_AREA)."""
+    return np.asarray(cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA), np.uint8)
+
+
+def normalise(images: NDArray[np.uint8], mean: float, std: float) -> NDArray[np.float32]:
+    """``(n, h, w)`` uint8 -> ``(n, 1, h, w)`` float32 ``(x / 255 - mean) / std``."""
+    x = images.astype(np.float32) / 255.0
+    return ((x - mean) / std)[:, None]
+
+
+def augment(s: Sample, out_w: int, out_h: int, rng: np.random.Generator,
+            p: AugmentParams, view: float = 1.0) -> tuple[U8, NDArray[np.uint8]]:
+    """One augmented ``(image, mask)`` pair at ``out_w x out_h`` (mask 0/1). ``view`` < 1
+    trains on a part of the network's field: the crop shows ``view`` of the image width at
+    zoom 1, at the pixel scale the network sees whole images with (a fully convolutional net
+    learns the same, faster)."""
+    h, w = s.image.shape
+    aspect = float(rng.uniform(*p.aspect_range))
+    if s.mask.any() and rng.random() < p.zoom_fraction:
+        zoom = float(np.exp(rng.uniform(0.0, np.log(p.max_zoom))))
+        ys, xs = np.nonzero(s.mask)
+        k = int(rng.integers(xs.shape[0]))
+        cx, cy = float(xs[k]), float(ys[k])
+    else:
+        zoom = float(rng.uniform(1.0, 1.6))
+        cx, cy = float(rng.uniform(0, w)), float(rng.uniform(0, h))
+    cw = min(w, h * aspect) / zoom * view
+    ch = cw / aspect
+    cx = float(np.clip(cx + rng.normal(0, cw / 4), cw / 2, w - cw / 2))
+    cy = float(np.clip(cy + rng.normal(0, ch / 4), ch / 2, h - ch / 2))
+    sx, sy = out_w / cw, out_h / ch
+    M = np.array([[sx, 0.0, out_w / 2 - sx * cx], [0.0, sy, out_h / 2 - sy * cy]])
+    if rng.random() < 0.5:
+        M = np.array([[-1.0, 0.0, out_w - 1.0], [0.0, 1.0, 0.0]]) @ np.vstack([M, [0, 0, 1]])
+    interp = cv2.INTER_AREA if zoom < 1.5 else cv2.INTER_LINEAR
+    img = cv2.warpAffine(s.image, M, (out_w, out_h), flags=interp,
+                         borderMode=cv2.BORDER_REFLECT)
+    mask = cv2.warpAffine(s.mask.astype(np.uint8), M, (out_w, out_h), flags=cv2.INTER_NEAREST,
+                          borderMode=cv2.BORDER_CONSTANT)
+    x = img.astype(np.float32) * float(rng.uniform(*p.contrast))
+    x += float(rng.uniform(-p.brightness, p.brightness))
+    if rng.random() < p.blur_p:
+        x = np.asarray(cv2.GaussianBlur(x, (0, 0), float(rng.uniform(0.3, 1.5))), np.float32)
+    x += rng.normal(0.0, float(rng.uniform(0.0, p.max_noise)), x.shape).astype(np.float32)
+    return np.clip(x, 0, 255).astype(np.uint8), np.asarray(mask, np.uint8)

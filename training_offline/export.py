@@ -1,0 +1,154 @@
+"""Step 6, export: ONNX fp32, int8 (static, calibrated on training frames) and the manifest.
+
+The graph follows docs/mask_model.md: ``image (1,1,H,W)`` float32 normalised grey ->
+``prob_dynamic (1,1,H,W)``. int8 is onnxruntime's static quantisation in the QDQ format
+(S8S8, per-channel weights; ``quant_pre_process`` first), calibrated on frames the network was
+trained on. Both files are written next to each other, then the manifest — each by rename, so an
+interrupted export leaves either the old model or the new one, never half of one.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnxruntime as ort
+import torch
+from numpy.typing import NDArray
+
+from training_offline.dataset import normalise, resize_input
+from training_offline.model import DeepLabLite, ProbDynamic
+from training_offline.train import TrainParams
+
+log = logging.getLogger(__name__)
+
+U8 = NDArray[np.uint8]
+
+
+def export_fp32(net: DeepLabLite, p: TrainParams, out: Path) -> None:
+    """Write the fp32 ONNX graph to ``out`` (atomically)."""
+    model = ProbDynamic(net.eval().cpu())
+    x = torch.zeros(1, 1, p.input_h, p.input_w)
+    tmp = out.with_name(out.name + ".part")
+    torch.onnx.export(model, (x,), str(tmp), input_names=["image"],
+                      output_names=["prob_dynamic"], opset_version=17, dynamo=False)
+    os.replace(tmp, out)
+
+
+class _Calibration:
+    """onnxruntime's CalibrationDataReader protocol over a list of input tensors."""
+
+    def __init__(self, tensors: list[NDArray[np.float32]]) -> None:
+        self._it = iter(tensors)
+
+    def get_next(self) -> dict[str, NDArray[np.float32]] | None:
+        x = next(self._it, None)
+        return None if x is None else {"image": x}
+
+
+def calibration_tensors(images: Sequence[U8], p: TrainParams, n: int = 32
+                        ) -> list[NDArray[np.float32]]:
+    """``n`` training frames spread over the recordings, as network inputs."""
+    if not images:
+        return []
+    idx = np.linspace(0, len(images) - 1, min(n, len(images))).round().astype(int)
+    return [normalise(resize_input(images[i], p.input_w, p.input_h)[None], p.mean, p.std)
+            for i in idx]
+
+
+def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None:
+    """Statically quantise ``fp32`` into ``out`` (QDQ, S8S8, per-channel)."""
+    from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    with tempfile.TemporaryDirectory() as td:
+        pre = Path(td) / "pre.onnx"
+        quant_pre_process(str(fp32), str(pre), skip_symbolic_shape=True)
+        tmp = out.with_name(out.name + ".part")
+        quantize_static(str(pre), str(tmp), _Calibration(calib),
+                        quant_format=QuantFormat.QDQ, per_channel=True,
+                        activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
+        os.replace(tmp, out)
+
+
+def session(path: Path, threads: int = 1) -> ort.InferenceSession:
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+
+
+def onnx_infer(sess: ort.InferenceSession, images: Sequence[U8], p: TrainParams
+               ) -> list[NDArray[np.float32]]:
+    """Dynamic probability of each full-size image through an ONNX session."""
+    import cv2
+
+    out = []
+    for im in images:
+        x = normalise(resize_input(im, p.input_w, p.input_h)[None], p.mean, p.std)
+        prob = sess.run(["prob_dynamic"], {"image": x})[0][0, 0]
+        out.append(np.asarray(cv2.resize(prob, (im.shape[1], im.shape[0]),
+                                          interpolation=cv2.INTER_LINEAR), np.float32))
+    return out
+
+
+def latency_ms(path: Path, p: TrainParams, runs: int = 30, threads: int = 1) -> float:
+    """Median latency (ms) of one inference on this machine."""
+    sess = session(path, threads)
+    x = np.zeros((1, 1, p.input_h, p.input_w), np.float32)
+    for _ in range(3):
+        sess.run(None, {"image": x})
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        sess.run(None, {"image": x})
+        times.append((time.perf_counter() - t) * 1e3)
+    return float(np.median(times))
+
+
+def machine() -> str:
+    """The CPU model, for latency figures."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def manifest(name: str, fp32: Path, int8: Path | None, p: TrainParams, threshold: float,
+             training: dict[str, Any], metrics: dict[str, Any], latency: dict[str, Any]
+             ) -> dict[str, Any]:
+    """The manifest of docs/mask_model.md."""
+    from edge import __version__
+    from training_offline.workdir import file_sha256
+
+    files: dict[str, Any] = {"fp32": {"path": fp32.name, "sha256": file_sha256(fp32),
+                                      "bytes": fp32.stat().st_size}}
+    if int8 is not None:
+        files["int8"] = {"path": int8.name, "sha256": file_sha256(int8),
+                         "bytes": int8.stat().st_size}
+    return {
+        "format": "edge.mask-model/1",
+        "model_id": f"{name}-{files['fp32']['sha256'][:8]}",
+        "project_version": __version__,
+        "files": files,
+        "input": {"name": "image", "height": p.input_h, "width": p.input_w, "channels": 1,
+                  "layout": "NCHW", "dtype": "float32"},
+        "output": {"name": "prob_dynamic", "classes": ["static", "dynamic"]},
+        "normalisation": {"mean": p.mean, "std": p.std},
+        "threshold": threshold,
+        "training": training,
+        "metrics": metrics,
+        "latency_ms": latency,
+    }

@@ -1,0 +1,106 @@
+"""Step 5, the training procedure over all recordings.
+
+* ``superimpose`` (the paper): one network per recording, trained on its propagated masks; every
+  network inferred on every recording; per frame the inferred masks superimposed (their union)
+  with the frame's own propagated mask; the final network trained on all of them. An object that
+  is still in one recording but moved in another is then labelled in both.
+* ``union``: one network trained on the propagated masks of all recordings.
+
+The result is cached in ``WORK/train/<procedure>/`` under the key of its inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from training_offline import masks_io
+from training_offline.dataset import Sample
+from training_offline.model import DeepLabLite
+from training_offline.pipeline import (
+    BoolMap,
+    Progress,
+    RecordingResult,
+    TrainerConfig,
+    all_frames,
+    samples_of,
+)
+from training_offline.train import TrainParams, infer, train_net
+from training_offline.workdir import StepDir, code_key, stable_key
+
+
+def train_params(cfg: TrainerConfig, steps: int, seed_offset: int = 0) -> TrainParams:
+    return TrainParams(input_w=cfg.input_w, input_h=cfg.input_h, width=cfg.width, steps=steps,
+                       seed=cfg.seed + seed_offset)
+
+
+def _save_net(net: DeepLabLite, path: Path) -> None:
+    tmp = path.with_name(path.name + ".part")
+    torch.save(net.state_dict(), tmp)
+    tmp.replace(path)
+
+
+def _load_net(path: Path, width: int) -> DeepLabLite:
+    net = DeepLabLite(width)
+    net.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+    return net.eval()
+
+
+def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig, work: Path,
+        progress: Progress) -> tuple[DeepLabLite, dict[str, Any]]:
+    """The final network and what was done (seconds, steps, label pixels)."""
+    params = {"procedure": cfg.procedure, "masks": mask_keys, "device": cfg.device,
+              "steps_per_object": cfg.steps_per_object, "steps_final": cfg.steps_final,
+              "net": [cfg.input_w, cfg.input_h, cfg.width, cfg.seed],
+              "code": code_key("training_offline.train", "training_offline.model",
+                               "training_offline.dataset", "training_offline.fit")}
+    step = StepDir(work / "train", cfg.procedure, stable_key("train", params), params)
+    final_path = step.path / "final.pt"
+    if step.done():
+        return _load_net(final_path, cfg.width), step.summary()
+    out = step.start()
+    t0 = time.perf_counter()
+    labels: list[dict[int, BoolMap]] = [dict(r.masks) for r in results]
+    info: dict[str, Any] = {"procedure": cfg.procedure}
+    if cfg.procedure == "superimpose" and len(results) > 1:
+        frames = [all_frames(r) for r in results]
+        for k, r in enumerate(results):
+            p = train_params(cfg, cfg.steps_per_object, 1 + k)
+            def tick(s: int, _loss: float, n: str = r.name, t: int = p.steps) -> None:
+                progress(f"train {n}", "", s + 1, t)
+
+            net = train_net(samples_of(r, r.masks), p, cfg.device, on_step=tick)
+            _save_net(net, out / f"object_{r.name}.pt")
+            for j, imgs in enumerate(frames):
+                probs = infer(net, imgs, p)
+                for i, pr in enumerate(probs):
+                    m = pr > cfg.threshold
+                    if m.any():
+                        labels[j][i] = labels[j][i] | m if i in labels[j] else m
+        info["superimposed_label_px"] = {
+            r.name: int(sum(int(m.sum()) for m in lab.values()))
+            for r, lab in zip(results, labels, strict=True)}
+        for r, lab in zip(results, labels, strict=True):
+            shape = next(iter(r.masks.values())).shape if r.masks else (1, 1)
+            masks_io.save_masks(out / f"labels_{r.name}.npz", lab, (shape[0], shape[1]))
+    samples: list[Sample] = []
+    for r, lab in zip(results, labels, strict=True):
+        samples.extend(samples_of(r, lab))
+    p = train_params(cfg, cfg.steps_final)
+    net = train_net(samples, p, cfg.device,
+                    on_step=lambda s, _l: progress("train final", "", s + 1, p.steps))
+    _save_net(net, final_path)
+    info.update({"seconds": round(time.perf_counter() - t0, 1), "samples": len(samples),
+                 "train_params": dataclasses.asdict(p)})
+    step.finish(info)
+    return net, info
+
+
+def mask_pixels(masks: dict[int, BoolMap]) -> NDArray[np.int64]:
+    return np.array([int(m.sum()) for m in masks.values()], np.int64)

@@ -1,0 +1,126 @@
+"""Step 4, propagate: carry the refined masks to every past and future frame.
+
+The paper uses SiamMask; here (no pretrained weights) each mask is carried one frame at a time
+by dense DIS flow computed around it, then re-fitted to the image with a short GrabCut in a band
+around the warped mask, so errors do not accumulate as drift. A carried mask stops — the frame
+gets no label rather than a wrong one — where confidence drops: its area jumps by more than
+``max_area_change`` in one step, or it shrinks below the minimum. Every frame takes the mask
+carried from the nearest anchor (refined frame) in time; the still object before it moves is
+masked too, so the network learns the object, not its motion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from training_offline.motion import flow
+from training_offline.refine import grabcut, grow, keep_touching
+
+U8 = NDArray[np.uint8]
+BoolMap = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class PropagateParams:
+    max_area_change: float = 0.35
+    min_px_1280: int = 150
+    grabcut_iters: int = 2
+    band_px_1280: int = 9
+    min_fit_agreement: float = 0.85
+    max_fit_growth: float = 1.03
+
+
+def select_anchors(masks: dict[int, BoolMap]) -> dict[int, BoolMap]:
+    """Drop refined masks that disagree with the others of their event: area off the median
+    by more than 2x, or centroid further than one object size from the median centroid."""
+    if len(masks) <= 2:
+        return dict(masks)
+    area = {i: float(m.sum()) for i, m in masks.items()}
+    cen = {i: np.argwhere(m).mean(axis=0) for i, m in masks.items()}
+    med_a = float(np.median(list(area.values())))
+    med_c = np.median(np.stack(list(cen.values())), axis=0)
+    size = np.sqrt(med_a)
+    return {i: m for i, m in masks.items()
+            if 0.5 * med_a <= area[i] <= 2.0 * med_a
+            and float(np.linalg.norm(cen[i] - med_c)) <= 1.5 * size}
+
+
+def bbox(mask: BoolMap) -> tuple[int, int, int, int]:
+    ys, xs = np.nonzero(mask)
+    return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+
+
+def carry(mask: BoolMap, img_from: U8, img_to: U8, p: PropagateParams) -> BoolMap | None:
+    """``mask`` of ``img_from`` carried to ``img_to`` (None when confidence drops)."""
+    h, w = mask.shape
+    scale = w / 1280.0
+    roi = grow(bbox(mask), 0.5, w, h)
+    pad = max(16, round(48 * scale))
+    x0, y0 = max(0, roi[0] - pad), max(0, roi[1] - pad)
+    x1, y1 = min(w, roi[2] + pad), min(h, roi[3] + pad)
+    a = np.ascontiguousarray(img_to[y0:y1, x0:x1])
+    b = np.ascontiguousarray(img_from[y0:y1, x0:x1])
+    f = flow(a, b)  # for each pixel of the new frame: where it was
+    ys, xs = np.mgrid[0:y1 - y0, 0:x1 - x0].astype(np.float32)
+    src = mask[y0:y1, x0:x1].astype(np.float32)
+    warped_crop = cv2.remap(src, xs + f[..., 0], ys + f[..., 1], cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0.5
+    warped = np.zeros((h, w), bool)
+    warped[y0:y1, x0:x1] = warped_crop
+    min_px = p.min_px_1280 * scale * scale
+    if warped.sum() < min_px:
+        return None
+    band = max(3, round(p.band_px_1280 * scale))
+    ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * band + 1, 2 * band + 1))
+    outer = cv2.dilate(warped.astype(np.uint8), ker) > 0
+    fitted = keep_touching(grabcut_band(img_to, warped, outer, p.grabcut_iters), warped)
+    # GrabCut corrects the flow's small drift at the object's edges; where it disagrees more
+    # (object and background alike in grey levels), the flow alone is the better guess
+    inter = float((fitted & warped).sum())
+    union = float((fitted | warped).sum())
+    if union == 0 or inter / union < p.min_fit_agreement or (
+            fitted.sum() > p.max_fit_growth * warped.sum()):
+        fitted = warped
+    area0, area1 = float(mask.sum()), float(fitted.sum())
+    if area1 < min_px or abs(area1 - area0) > p.max_area_change * area0:
+        return None
+    return fitted
+
+
+def grabcut_band(image: U8, warped: BoolMap, outer: BoolMap, iters: int) -> BoolMap:
+    """GrabCut where only the band between the eroded warped mask and ``outer`` is open."""
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    sure = cv2.erode(warped.astype(np.uint8), k, iterations=2) > 0
+    core = warped & ~sure
+    roi = grow(bbox(outer), 0.1, image.shape[1], image.shape[0])
+    mask = grabcut(image, warped, roi, iters) if sure.any() or core.any() else warped
+    return mask & outer
+
+
+def propagate(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
+              p: PropagateParams, on_step: Callable[[], None] | None = None
+              ) -> dict[int, BoolMap]:
+    """A mask for every frame position ``0..n-1`` that the anchors reach (see the module)."""
+    best: dict[int, tuple[int, BoolMap]] = {i: (0, m) for i, m in anchors.items()}
+    for direction in (1, -1):
+        cur: BoolMap | None = None
+        dist = 0
+        order = range(n) if direction == 1 else range(n - 1, -1, -1)
+        prev_i = -1
+        for i in order:
+            if i in anchors:
+                cur, dist = anchors[i], 0
+            elif cur is not None:
+                cur = carry(cur, images(prev_i), images(i), p)
+                dist += 1
+                if cur is not None and (i not in best or best[i][0] > dist):
+                    best[i] = (dist, cur)
+            prev_i = i
+            if on_step is not None:
+                on_step()
+    return {i: m for i, (_, m) in sorted(best.items())}

@@ -1,0 +1,268 @@
+"""Step 3, refine: dynamic windows → boxes → the moving object's mask on the central frames.
+
+1. The windows that fired on a frame are merged into boxes (overlapping rectangles → the bounding
+   box of each overlap group).
+2. Boxes of nearby frames that overlap form one *event* (one object starting to move); its central
+   frame is the one with the most windows.
+3. On the central frame and the frames around it (``±k``, ``k`` = 15 at 30 Hz, scaled with the
+   rate), inside the box grown by a margin, the object is segmented class-agnostically (the paper
+   uses COSNet; no pretrained weights are reachable here): dense DIS flow to frames ``gap`` and
+   ``2·gap`` later (earlier near the end), its residual against the static-world model
+   (:mod:`training_offline.motion`), reliable pixels only; pixels moving in the majority of the
+   pairs are the motion core; GrabCut, seeded by the core (probable foreground) and the box's
+   border (background), snaps it to the object's edges.
+4. The motion check: a frame of an event whose core is too small, or that covers most of the box
+   (the whole crop moves: a wrong camera model, not an object), gives no mask; an event with no
+   masked frame is dropped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from training_offline.harvest import Harvest
+from training_offline.motion import PairGeometry, choose_model, dense_motion
+
+U8 = NDArray[np.uint8]
+BoolMap = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class RefineParams:
+    """Parameters of the refine step (pixel sizes at 1280 px wide, scaled with the width)."""
+
+    k_at_30hz: int = 15
+    gap: int = 3
+    margin: float = 0.3
+    motion_px_1280: float = 1.5
+    min_core_px_1280: int = 150
+    max_core_fraction: float = 0.6
+    grabcut_iters: int = 4
+    max_frames_per_event: int = 9
+
+
+@dataclass
+class Event:
+    """One object starting to move: its boxes per frame position, and the refined masks."""
+
+    boxes: dict[int, tuple[int, int, int, int]]
+    support: dict[int, int]
+    masks: dict[int, BoolMap] = field(default_factory=dict)
+
+    @property
+    def central(self) -> int:
+        return max(self.support, key=lambda i: (self.support[i], -i))
+
+    def box_near(self, i: int) -> tuple[int, int, int, int]:
+        j = min(self.boxes, key=lambda f: abs(f - i))
+        return self.boxes[j]
+
+
+def merge_boxes(windows: NDArray[np.int64]) -> list[tuple[int, int, int, int, int]]:
+    """``(k, 4)`` rectangles of one frame → ``[(x0, y0, x1, y1, count)]``, overlaps merged."""
+    n = windows.shape[0]
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    x0, y0, x1, y1 = windows.T
+    for a in range(n):
+        ov = (x0[a] < x1) & (x0 < x1[a]) & (y0[a] < y1) & (y0 < y1[a])
+        for b in np.flatnonzero(ov):
+            ra, rb = find(a), find(int(b))
+            if ra != rb:
+                parent[ra] = rb
+    groups: dict[int, list[int]] = {}
+    for a in range(n):
+        groups.setdefault(find(a), []).append(a)
+    out = []
+    for members in groups.values():
+        m = np.asarray(members)
+        out.append((int(x0[m].min()), int(y0[m].min()), int(x1[m].max()), int(y1[m].max()),
+                    len(members)))
+    return out
+
+
+def group_events(dynamic: NDArray[np.int64], max_gap: int) -> list[Event]:
+    """Merge the per-frame boxes of ``dynamic`` windows (``(k, 5)``: frame, x0, y0, x1, y1) into
+    events: boxes on frames at most ``max_gap`` apart that overlap belong together."""
+    events: list[Event] = []
+    for i in sorted(set(dynamic[:, 0].tolist())):
+        for x0, y0, x1, y1, cnt in merge_boxes(dynamic[dynamic[:, 0] == i, 1:]):
+            home = None
+            for ev in events:
+                last = max(ev.boxes)
+                if i - last > max_gap:
+                    continue
+                a0, b0, a1, b1 = ev.boxes[last]
+                if x0 < a1 and a0 < x1 and y0 < b1 and b0 < y1:
+                    home = ev
+                    break
+            if home is None:
+                events.append(Event({i: (x0, y0, x1, y1)}, {i: cnt}))
+            elif i in home.boxes:
+                a0, b0, a1, b1 = home.boxes[i]
+                home.boxes[i] = (min(a0, x0), min(b0, y0), max(a1, x1), max(b1, y1))
+                home.support[i] += cnt
+            else:
+                home.boxes[i] = (x0, y0, x1, y1)
+                home.support[i] = cnt
+    return events
+
+
+def grow(box: tuple[int, int, int, int], margin: float, width: int, height: int
+         ) -> tuple[int, int, int, int]:
+    x0, y0, x1, y1 = box
+    mx, my = int((x1 - x0) * margin), int((y1 - y0) * margin)
+    return max(0, x0 - mx), max(0, y0 - my), min(width, x1 + mx), min(height, y1 + my)
+
+
+def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
+                roi: tuple[int, int, int, int], p: RefineParams,
+                seeds: NDArray[np.floating] | None = None) -> BoolMap | None:
+    """The moving blob in the ROI of frame position ``i`` (full-image bool map): pixels that
+    move in most measured pairs, cleaned, and of its connected parts the one holding most
+    ``seeds`` (``(m, 2)`` pixels of moving SLAM points; the largest part without seeds).
+    None when no pair could be measured."""
+    n = len(h)
+    tracked = h.tracked()
+    thr = p.motion_px_1280 * max(h.width / 1280.0, 0.5)
+    pad = max(16, round(32 * h.width / 1280))
+    x0, y0, x1, y1 = roi
+    cx0, cy0 = max(0, x0 - pad), max(0, y0 - pad)
+    cx1, cy1 = min(h.width, x1 + pad), min(h.height, y1 + pad)
+    votes = np.zeros((cy1 - cy0, cx1 - cx0), np.int32)
+    seen = np.zeros_like(votes)
+    pairs = 0
+    for d in (p.gap, 2 * p.gap, -p.gap, -2 * p.gap):
+        j = i + d
+        if not 0 <= j < n or not tracked[j] or not tracked[i] or h.map_id[j] != h.map_id[i]:
+            continue
+        a, b = images(i), images(j)
+        xy, inl = h.points(i)
+        geom = choose_model(PairGeometry.from_poses(h.K, h.T_world_cam[i], h.T_world_cam[j]),
+                            a, b, xy[inl])
+        res, ok = dense_motion(geom, np.ascontiguousarray(a[cy0:cy1, cx0:cx1]),
+                               np.ascontiguousarray(b[cy0:cy1, cx0:cx1]), offset=(cx0, cy0))
+        votes += (ok & (res > thr)).astype(np.int32)
+        seen += ok.astype(np.int32)
+        pairs += 1
+    if pairs == 0:
+        return None
+    # moving in (nearly) every pair, forward and backward: a pair alone also flags the
+    # background the object is about to cover or has just uncovered
+    sub = (votes * 4 >= 3 * np.maximum(seen, 1)) & (votes > 0)
+    sub[: y0 - cy0] = False
+    sub[y1 - cy0:] = False
+    sub[:, : x0 - cx0] = False
+    sub[:, x1 - cx0:] = False
+    k = max(3, round(5 * h.width / 1280) | 1)
+    ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    sub8 = cv2.morphologyEx(sub.astype(np.uint8), cv2.MORPH_CLOSE, ker)
+    sub8 = cv2.morphologyEx(sub8, cv2.MORPH_OPEN, ker)
+    core = np.zeros((h.height, h.width), bool)
+    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(sub8, connectivity=8)
+    if n_lab <= 1:
+        return core
+    score = stats[1:, cv2.CC_STAT_AREA].astype(np.float64) * 1e-6
+    if seeds is not None and seeds.shape[0]:
+        near = cv2.dilate(lab.astype(np.float32), ker, iterations=2).astype(np.int32)
+        sx = np.clip(np.rint(seeds[:, 0]).astype(int) - cx0, 0, lab.shape[1] - 1)
+        sy = np.clip(np.rint(seeds[:, 1]).astype(int) - cy0, 0, lab.shape[0] - 1)
+        got = near[sy, sx]
+        score += np.bincount(got[got > 0], minlength=n_lab)[1:]
+    best = 1 + int(np.argmax(score))
+    core[cy0:cy1, cx0:cx1] = lab == best
+    return core
+
+
+def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int) -> BoolMap:
+    """GrabCut inside ``roi``: the core probable foreground, its eroded centre foreground, the
+    ROI's border background. Returns a full-image bool mask."""
+    x0, y0, x1, y1 = roi
+    h, w = image.shape
+    gc = np.full((h, w), cv2.GC_BGD, np.uint8)
+    gc[y0:y1, x0:x1] = cv2.GC_PR_BGD
+    gc[core] = cv2.GC_PR_FGD
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    sure = cv2.erode(core.astype(np.uint8), k) > 0
+    gc[sure] = cv2.GC_FGD
+    bgd = np.zeros((1, 65), np.float64)
+    fgd = np.zeros((1, 65), np.float64)
+    # crop with a small border so the model only sees the ROI's neighbourhood
+    pad = 8
+    cx0, cy0, cx1, cy1 = max(0, x0 - pad), max(0, y0 - pad), min(w, x1 + pad), min(h, y1 + pad)
+    crop = np.asarray(cv2.cvtColor(image[cy0:cy1, cx0:cx1], cv2.COLOR_GRAY2BGR), np.uint8)
+    m = gc[cy0:cy1, cx0:cx1].copy()
+    if not ((m == cv2.GC_FGD) | (m == cv2.GC_PR_FGD)).any() or not (
+            (m == cv2.GC_BGD) | (m == cv2.GC_PR_BGD)).any():
+        return core.copy()
+    cv2.grabCut(crop, m, None, bgd, fgd, iters, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]
+    out = np.zeros((h, w), bool)
+    out[cy0:cy1, cx0:cx1] = (m == cv2.GC_FGD) | (m == cv2.GC_PR_FGD)
+    return out
+
+
+def keep_touching(mask: BoolMap, seeds: BoolMap) -> BoolMap:
+    """The connected components of ``mask`` that touch ``seeds``."""
+    n, lab = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask
+    hit = np.unique(lab[seeds & mask])
+    hit = hit[hit > 0]
+    return np.isin(lab, hit)
+
+
+def refine_event(h: Harvest, images: Callable[[int], U8], ev: Event, rate_hz: float,
+                 p: RefineParams, moving: NDArray[np.bool_]) -> None:
+    """Fill ``ev.masks`` with refined masks on the frames around the event's central frame;
+    ``moving`` flags the harvested points whose motion a static world cannot explain."""
+
+    def seeds_of(i: int) -> NDArray[np.float32]:
+        xy, _ = h.points(i)
+        a = int(h.offsets[i])
+        return xy[moving[a:a + xy.shape[0]]]
+
+    k = max(1, round(p.k_at_30hz * rate_hz / 30.0))
+    c = ev.central
+    scale = h.width / 1280.0
+    min_core = p.min_core_px_1280 * scale * scale
+    lo, hi = max(0, c - k), min(len(h) - 1, c + k)
+    # the central frame first, then outwards, at most max_frames_per_event frames
+    order = sorted(range(lo, hi + 1), key=lambda i: abs(i - c))
+    step = max(1, (hi - lo + 1) // p.max_frames_per_event)
+    chosen = [i for i in order if (i - c) % step == 0][: p.max_frames_per_event]
+    for i in chosen:
+        box = grow(ev.box_near(i), p.margin, h.width, h.height)
+        core = motion_core(h, images, i, box, p, seeds_of(i))
+        if core is None:
+            continue
+        area = int(core.sum())
+        box_area = (box[2] - box[0]) * (box[3] - box[1])
+        if area < min_core or area > p.max_core_fraction * box_area:
+            continue
+        ys, xs = np.nonzero(core)
+        tight = grow((int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1),
+                     0.25, h.width, h.height)
+        mask = grabcut(images(i), core, tight, p.grabcut_iters)
+        # GrabCut may trim the core to the object's edges or grow it by a few pixels, no more:
+        # where the object's grey levels match the background's it would leak
+        r = max(2, round(4 * scale))
+        near = cv2.dilate(core.astype(np.uint8),
+                          cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1,) * 2)) > 0
+        grown = keep_touching(mask & near, core)
+        # growing is trusted only a little (flow smoothing already makes the core too large)
+        mask = grown if grown.sum() <= 1.05 * area else keep_touching(mask & core, core)
+        if mask.sum() < 0.5 * area:
+            mask = core
+        if mask.sum() >= min_core:
+            ev.masks[i] = mask
