@@ -37,3 +37,7 @@ class TrajectoryError(InputError):
 
 class SourceError(EdgeError):
     """A live frame source (camera) failed: not found, no permission, stream stopped."""
+
+
+class ModelError(InputError):
+    """A mask model or its manifest is missing, malformed, or does not match its files."""

@@ -1,0 +1,211 @@
+"""``--mask model|FILE.onnx``: the learned dynamic-object network, run with ONNX Runtime.
+
+The contract is docs/mask_model.md (``edge.mask-model/1``). Per frame:
+
+1. **in**: the rectified left image (uint8 ``(h, w)``) is resized to the network's ``W x H``
+   with ``cv2.INTER_AREA`` and normalised, ``x = (pixel / 255 - mean) / std``, into a
+   float32 ``(1, 1, H, W)`` buffer reused from frame to frame;
+2. **infer**: one ``session.run`` (ONNX Runtime releases the GIL while it runs, so ORB
+   extraction proceeds in the other threads meanwhile);
+3. **out**: ``prob_dynamic`` ``(1, 1, H, W)`` is resized to ``w x h`` (``cv2.INTER_LINEAR``)
+   and thresholded, ``prob > threshold`` = dynamic.
+
+At start-up everything is checked before the first frame: the manifest
+(:func:`edge.mask.manifest.load_manifest`), that ONNX Runtime loads every file, that the
+graph's input and output have the manifest's names and sizes, and that one run on a probe
+image returns a float32 ``(1, 1, H, W)`` probability. Then, unless a precision is forced, a
+short timed probe on this machine picks fp32 or int8 (int8 is faster only on CPUs with
+integer dot-product instructions; on others it can be slower, so it is measured, not assumed).
+
+Session settings for a small device: full graph optimisation, ``intra_op`` threads as given
+(default 1: the ORB threads need the other cores), one inter-op thread, sequential execution,
+and no spinning worker threads (a spinning pool burns the CPU time ORB needs).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import onnxruntime as ort
+from numpy.typing import NDArray
+
+from edge.errors import ModelError
+from edge.mask.manifest import PRECISIONS, ModelManifest
+from edge.types import BoolMask, GrayImage, StereoFrame
+
+log = logging.getLogger(__name__)
+
+F32 = NDArray[np.float32]
+#: Runs per precision in the start-up probe (after two warm-up runs); the median is compared.
+PROBE_RUNS = 12
+
+
+@dataclass
+class MaskTimes:
+    """Running sums of the provider's own stages (milliseconds) and the frame count."""
+
+    frames: int = 0
+    sum_ms: dict[str, float] = field(default_factory=lambda: {"resize": 0.0, "infer": 0.0,
+                                                              "upsample": 0.0})
+
+    def mean_ms(self) -> dict[str, float]:
+        """Mean milliseconds per frame of ``resize``, ``infer`` and ``upsample`` (+threshold)."""
+        return {k: v / max(self.frames, 1) for k, v in self.sum_ms.items()}
+
+
+def session_options(threads: int) -> ort.SessionOptions:
+    """ONNX Runtime settings for a small multi-core CPU shared with the ORB threads."""
+    so = ort.SessionOptions()
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    so.add_session_config_entry("session.inter_op.allow_spinning", "0")
+    so.log_severity_level = 3
+    return so
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return text[0][:200] if text else type(e).__name__
+
+
+class OnnxMask:
+    """Dynamic masks from the network a manifest describes.
+
+    Args:
+        manifest: a checked manifest (:func:`edge.mask.manifest.load_manifest`).
+        precision: ``"auto"`` (timed probe), ``"fp32"`` or ``"int8"``.
+        threads: ONNX Runtime intra-op threads (>= 1).
+
+    Attributes:
+        model_id: the manifest's ``model_id`` (published with every mask and status message).
+        precision: the precision in use (``"fp32"`` or ``"int8"``).
+        probe_ms: median milliseconds per inference of each precision timed at start-up (only
+            the forced one, timed the same way, when ``precision`` is forced).
+        times: the per-stage times of the frames so far.
+
+    Raises:
+        ModelError: int8 forced but not in the manifest, a file ONNX Runtime cannot load, a
+            graph whose input/output differ from the manifest, or an output of the wrong shape.
+    """
+
+    def __init__(self, manifest: ModelManifest, precision: str = "auto", threads: int = 1) -> None:
+        if precision not in ("auto", *PRECISIONS):
+            raise ModelError(None, f"--mask-precision must be auto, fp32 or int8, "
+                                   f"not {precision!r}")
+        if threads < 1:
+            raise ModelError(None, f"--mask-threads must be at least 1, got {threads}")
+        if precision == "int8" and "int8" not in manifest.files:
+            raise ModelError(manifest.path, "--mask-precision int8: the manifest lists no int8 "
+                                            "network (files.int8)")
+        self.manifest = manifest
+        self.model_id = manifest.model_id
+        self.threads = threads
+        wanted = list(manifest.files) if precision == "auto" else [precision]
+        self._sessions = {p: self._open(p, threads) for p in wanted}
+        h, w = manifest.height, manifest.width
+        self._input = np.zeros((1, 1, h, w), dtype=np.float32)
+        self._scale = np.float32(1.0 / (255.0 * manifest.std))
+        self._offset = np.float32(manifest.mean / manifest.std)
+        self.probe_ms = self._probe()
+        self.precision = min(self.probe_ms, key=lambda p: self.probe_ms[p])
+        self._session = self._sessions[self.precision]
+        self._sessions = {self.precision: self._session}  # free the other one
+        self.times = MaskTimes()
+        probe = ", ".join(f"{p} {ms:.2f} ms" for p, ms in self.probe_ms.items())
+        log.info("mask model %s: %s (%s), input %dx%d, %d thread(s)", self.model_id,
+                 self.precision, probe, w, h, threads)
+
+    # -- start-up -------------------------------------------------------------------------------
+    def _open(self, precision: str, threads: int) -> ort.InferenceSession:
+        m = self.manifest
+        path = m.files[precision].path
+        try:
+            sess = ort.InferenceSession(str(path), sess_options=session_options(threads),
+                                        providers=["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime raises its own (pybind) exception types
+            raise ModelError(path, f"ONNX Runtime cannot load it: {_first_line(e)}") from e
+        inputs = sess.get_inputs()
+        if len(inputs) != 1 or inputs[0].name != m.input_name:
+            names = [i.name for i in inputs]
+            raise ModelError(path, f"graph inputs {names}; the manifest {m.path} says one input "
+                                   f"{m.input_name!r}")
+        if inputs[0].type != "tensor(float)":
+            raise ModelError(path, f"input {m.input_name!r} is {inputs[0].type}, not float32")
+        want = (1, 1, m.height, m.width)
+        shape = tuple(inputs[0].shape)
+        if len(shape) != 4 or any(isinstance(d, int) and d != e for d, e in zip(shape, want,
+                                                                               strict=True)):
+            raise ModelError(path, f"input shape {list(shape)} does not fit the manifest's "
+                                   f"{list(want)} ({m.path})")
+        outs = [o.name for o in sess.get_outputs()]
+        if m.output_name not in outs:
+            raise ModelError(path, f"graph has no output {m.output_name!r} (outputs: {outs})")
+        return sess
+
+    def _probe(self) -> dict[str, float]:
+        """Median ms per inference of each open session on a fixed probe image; checks the
+        output's shape and type on the first run."""
+        m = self.manifest
+        rng = np.random.default_rng(0)
+        img = rng.integers(0, 256, (m.height, m.width), dtype=np.uint8)
+        self._normalise(img)
+        out: dict[str, float] = {}
+        for p, sess in self._sessions.items():
+            prob = self._run(sess)
+            if prob.shape != (1, 1, m.height, m.width) or prob.dtype != np.float32:
+                raise ModelError(m.files[p].path, f"output {m.output_name!r} is {prob.dtype} "
+                                 f"{list(prob.shape)}, not float32 [1, 1, {m.height}, {m.width}]")
+            self._run(sess)
+            times = []
+            for _ in range(PROBE_RUNS):
+                t0 = time.perf_counter()
+                self._run(sess)
+                times.append((time.perf_counter() - t0) * 1e3)
+            out[p] = float(np.median(times))
+        return out
+
+    def _run(self, sess: ort.InferenceSession) -> F32:
+        m = self.manifest
+        try:
+            (prob,) = sess.run([m.output_name], {m.input_name: self._input})
+        except Exception as e:  # a graph that loads but cannot run on its declared input
+            raise ModelError(m.path, f"inference failed: {_first_line(e)}") from e
+        return np.asarray(prob)
+
+    def _normalise(self, small: GrayImage) -> None:
+        x = self._input[0, 0]
+        np.multiply(small, self._scale, out=x, casting="unsafe")
+        x -= self._offset
+
+    # -- per frame ------------------------------------------------------------------------------
+    def probability(self, left: GrayImage) -> F32:
+        """``prob_dynamic`` of ``left`` at the network's size, float32 ``(H, W)``."""
+        m = self.manifest
+        t0 = time.perf_counter()
+        small = cv2.resize(left, (m.width, m.height), interpolation=cv2.INTER_AREA)
+        self._normalise(np.asarray(small, dtype=np.uint8))
+        t1 = time.perf_counter()
+        prob = self._run(self._session)[0, 0]
+        t2 = time.perf_counter()
+        self.times.sum_ms["resize"] += (t1 - t0) * 1e3
+        self.times.sum_ms["infer"] += (t2 - t1) * 1e3
+        return prob
+
+    def mask_for(self, frame: StereoFrame) -> BoolMask:
+        """Bool ``(h, w)`` dynamic mask of ``frame.left`` (upsampled, ``prob > threshold``)."""
+        left = frame.left
+        prob = self.probability(left)
+        t0 = time.perf_counter()
+        h, w = left.shape
+        up = cv2.resize(prob, (w, h), interpolation=cv2.INTER_LINEAR)
+        mask = up > self.manifest.threshold
+        self.times.sum_ms["upsample"] += (time.perf_counter() - t0) * 1e3
+        self.times.frames += 1
+        return mask
