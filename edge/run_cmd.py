@@ -24,10 +24,11 @@ from tqdm import tqdm
 from edge.calib.rectify import Rectifier
 from edge.cli_util import run_with_error_boundary, setup_logging
 from edge.errors import InputError
+from edge.features.orb import OrbConfig
 from edge.ground_truth import GroundTruthTally
-from edge.mask.base import MaskProvider, NullMask
-from edge.mask.folder import FolderMask
-from edge.mask.gt import GroundTruthMask
+from edge.mask.model import OnnxMask
+from edge.mask.overlay import OverlayWriter
+from edge.mask.select import MaskChoice, add_mask_arguments, open_mask
 from edge.mask.writer import MaskWriter
 from edge.publish.cli_args import add_publish_arguments, publisher_from_args
 from edge.record.outlier_log import OutlierLogWriter
@@ -57,12 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mono", action="store_true",
                    help="monocular mode: left image only, two-view initialisation, "
                         "arbitrary scale")
-    p.add_argument("--mask", default="none", metavar="none|gt|DIR",
-                   help="dynamic-pixel masks: none, gt (the recording's ground truth) or a "
-                        "folder of <t_ns>.png (non-zero = dynamic); keypoints on dynamic "
-                        "pixels are dropped before stereo matching (default none)")
+    add_mask_arguments(p)
     p.add_argument("--save-masks", type=Path, metavar="DIR",
                    help="write the mask used for each frame as DIR/<t_ns>.png")
+    p.add_argument("--overlay", type=Path, metavar="DIR",
+                   help="write every N-th frame with the mask tinted and the kept/dropped "
+                        "keypoints drawn, as DIR/<index>_<t_ns>.png")
+    p.add_argument("--overlay-every", type=int, default=10, metavar="N",
+                   help="frame interval of --overlay (default %(default)s)")
     p.add_argument("--trajectory", type=Path, metavar="OUT",
                    help="write the TUM trajectory (tracked frames only) as it goes")
     p.add_argument("--outlier-log", type=Path, metavar="FILE",
@@ -80,20 +83,6 @@ def build_parser() -> argparse.ArgumentParser:
     add_record_arguments(p)
     add_publish_arguments(p)
     return p
-
-
-def mask_provider(spec: str, recording: Path | None) -> MaskProvider:
-    """``none`` / ``gt`` / a folder, as ``--mask`` says."""
-    if spec == "none":
-        return NullMask()
-    if spec == "gt":
-        if recording is None:
-            raise InputError(None, "--mask gt needs --replay (a live camera has no ground truth)")
-        return GroundTruthMask(recording)
-    folder = Path(spec)
-    if not folder.is_dir():
-        raise InputError(folder, "--mask: not 'none', 'gt' or an existing folder of masks")
-    return FolderMask(folder)
 
 
 def frames_of(source: StereoSource, loop: bool) -> Iterator[StereoFrame]:
@@ -125,7 +114,7 @@ def recorded(frames: Iterable[StereoFrame], recorder: Any) -> Iterator[StereoFra
 
 def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any], *,
                    mono: bool, elapsed: float, interrupted: bool,
-                   stopped_by: str | None = None) -> str:
+                   stopped_by: str | None = None, mask: MaskChoice | None = None) -> str:
     """What the user reads at the end of a run."""
     n = s["frames"]
     cam = rectifier.camera
@@ -143,11 +132,18 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
         f"{n / elapsed if elapsed > 0 else 0.0:.1f} frames/s",
         f"  tracked    {s['tracked']} / {n} frames ({pct:.1f} %)",
         f"  keyframes  {s['keyframes']}   map points {s['map_points']}   map id {s['map_id']}",
-        "  time per stage (read..match run one frame ahead of tracking, in a worker thread):",
     ]
+    if mask is not None:
+        lines.append(f"  mask       {mask.label}")
+    lines.append("  time per stage (read..match run one frame ahead of tracking, in a worker "
+                 "thread; the mask in its own thread alongside extract, which includes "
+                 "mask_wait):")
     for name, mean in s["stage_ms"].items():
         median = s["stage_ms_median"][name]
-        lines.append(f"    {name:<8} {mean:8.2f} ms/frame (median {median:.2f})")
+        lines.append(f"    {name:<9} {mean:8.2f} ms/frame (median {median:.2f})")
+    if mask is not None and isinstance(mask.provider, OnnxMask):
+        parts = ", ".join(f"{k} {v:.2f}" for k, v in mask.provider.times.mean_ms().items())
+        lines.append(f"    mask stages: {parts} ms/frame (mean)")
     mp = s["mapping"]
     lines.append(f"  local mapping: {mp['keyframes']} keyframes, {mp['ba_runs']} local BAs "
                  f"({mp['ba_ms_mean']:.1f} ms each), {mp['points_created']} points "
@@ -180,12 +176,13 @@ def _check_args(args: argparse.Namespace) -> None:
         raise InputError(None, f"--features must be at least 100, got {args.features}")
     if args.loop and args.replay is None:
         raise InputError(None, "--loop needs --replay")
+    if args.overlay_every < 1:
+        raise InputError(None, f"--overlay-every must be at least 1, got {args.overlay_every}")
 
 
 def run(args: argparse.Namespace) -> int:
     _check_args(args)
     kind = replay_kind(args.replay) if args.replay is not None else f"camera {args.camera}"
-    masks = mask_provider(args.mask, args.replay)
     notifier = SystemdNotifier()
     with contextlib.ExitStack() as stack:
         stop = stack.enter_context(handle_shutdown_signals())
@@ -194,6 +191,8 @@ def run(args: argparse.Namespace) -> int:
         )
         rectifier = Rectifier(source.calibration, source.rectification)
         cam = rectifier.camera
+        masks = open_mask(args.mask, recording=args.replay, camera=cam,
+                          precision=args.mask_precision, threads=args.mask_threads)
         publisher = publisher_from_args(args)
         stack.callback(publisher.close)
         recorder = recorder_from_args(args, source)
@@ -206,14 +205,21 @@ def run(args: argparse.Namespace) -> int:
                            "fy": cam.fy, "cx": cam.cx, "cy": cam.cy,
                            "baseline_m": cam.baseline_m},
                 "mono": bool(args.mono), "source": str(args.replay or kind), "mask": args.mask,
+                "mask_model_id": masks.model_id,
             }))
         traj = stack.enter_context(TumWriter(args.trajectory)) if args.trajectory else None
         config = RuntimeConfig(mono=args.mono, local_ba=not args.no_local_ba,
                                n_features=args.features,
-                               fps=float(getattr(source, "rate_hz", None) or 20.0))
+                               fps=float(getattr(source, "rate_hz", None) or 20.0),
+                               model_id=masks.model_id)
+        overlay = None
+        if args.overlay is not None:
+            overlay = OverlayWriter(args.overlay, args.overlay_every, masks.model_id,
+                                    OrbConfig(n_features=args.features))
         runtime = EdgeRuntime(
-            rectifier, masks, config, publisher=publisher, outlier_log=outlier_log,
+            rectifier, masks.provider, config, publisher=publisher, outlier_log=outlier_log,
             mask_sink=MaskWriter(args.save_masks) if args.save_masks is not None else None,
+            overlay=overlay,
         )
         stack.callback(runtime.close)  # runs first: mapping finishes before files close
         total: int | None = args.max_frames
@@ -250,7 +256,8 @@ def run(args: argparse.Namespace) -> int:
         what = str(args.replay) if args.replay is not None else f"--camera {args.camera}"
         print(format_summary(what, kind, rectifier, runtime.summary(), mono=args.mono,
                              elapsed=elapsed, interrupted=interrupted,
-                             stopped_by=stop.reason if stop.requested else None))
+                             stopped_by=stop.reason if stop.requested else None,
+                             mask=masks))
         gt_line = tally.summary_line(args.mono)
         if gt_line is not None:
             print(gt_line)

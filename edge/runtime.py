@@ -1,8 +1,10 @@
 """``EdgeRuntime.process(frame) -> FrameResult``: the path of one frame, step by step.
 
-rectify -> mask (left image) -> extract ORB left/right in two threads, dropping keypoints on
-dynamic pixels -> stereo match -> track (pose, inlier/outlier labels; maybe a keyframe, which the
-local-mapping thread takes over) -> publish -> outlier log. Each step is timed; ``summary``
+rectify -> mask (left image, in its own thread) alongside ORB extraction of left/right (two more
+threads); once the left image's FAST candidates and the mask both exist, candidates on dynamic
+pixels are dropped (before the per-level quotas and descriptors) -> stereo match -> track (pose,
+inlier/outlier labels; maybe a keyframe, which the local-mapping thread takes over) -> publish
+-> outlier log. Each step is timed; ``summary``
 gives the milliseconds per stage. The runtime owns the SLAM (map, tracker, mapping thread)
 and the feature front end; sources, mask providers, publishers and writers come from outside.
 """
@@ -13,7 +15,7 @@ import logging
 import time
 from collections import defaultdict, deque
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -23,7 +25,7 @@ from numpy.typing import NDArray
 from edge.calib.rectify import Rectifier
 from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbConfig
-from edge.mask.base import MaskProvider
+from edge.mask.base import MaskProvider, NullMask
 from edge.publish.base import NullPublisher, Publisher
 from edge.record.outlier_log import OutlierLogWriter
 from edge.slam.frame import Frame
@@ -34,7 +36,7 @@ from edge.slam.monocular import MonocularInitializer
 from edge.slam.stereo_init import StereoInitializer
 from edge.slam.tracking import Tracker
 from edge.slam.tracking_types import Initializer, TrackingConfig, TrackingState
-from edge.types import BoolMask, StereoFrame
+from edge.types import BoolMask, GrayImage, StereoFrame
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +45,13 @@ F64 = NDArray[np.float64]
 
 class MaskSink(Protocol):
     def write(self, t_ns: int, mask: BoolMask | None, shape: tuple[int, int]) -> Any: ...
+
+
+class OverlaySink(Protocol):
+    """Receives each tracked frame's left image, mask and keypoints (``--overlay``)."""
+
+    def write(self, index: int, t_ns: int, left: GrayImage, mask: BoolMask | None,
+              frame: Frame) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -93,6 +102,7 @@ class _Front:
     mask: BoolMask | None
     frame: Frame
     ms: dict[str, float]
+    left: GrayImage | None = None
 
 
 @dataclass
@@ -121,6 +131,7 @@ class EdgeRuntime:
         publisher: Publisher | None = None,
         outlier_log: OutlierLogWriter | None = None,
         mask_sink: MaskSink | None = None,
+        overlay: OverlaySink | None = None,
     ) -> None:
         self.rectifier = rectifier
         self.camera = rectifier.camera
@@ -130,6 +141,11 @@ class EdgeRuntime:
         self.outlier_log = outlier_log
         self._held: list[Frame] = []
         self.mask_sink = mask_sink
+        self.overlay = overlay
+        # The mask runs in its own thread, alongside ORB extraction (ONNX Runtime, cv2 and the
+        # L-K flow release the GIL); "none" needs no thread.
+        self._mask_pool = (None if isinstance(mask_provider, NullMask)
+                           else ThreadPoolExecutor(1, thread_name_prefix="mask"))
         self.frontend = StereoFrontend(
             self.camera, OrbConfig(n_features=config.n_features), parallel=not config.mono
         )
@@ -172,7 +188,9 @@ class EdgeRuntime:
             if frame is None:
                 return None
             front = self._front(frame)
-            read_ms = (time.perf_counter() - t0) * 1e3 - sum(front.ms.values())
+            # the mask ran in its own thread; its wait is inside "extract"
+            own = sum(v for k, v in front.ms.items() if k not in ("mask", "mask_wait"))
+            read_ms = (time.perf_counter() - t0) * 1e3 - own
             front.ms = {"read": read_ms, **front.ms}
             return front
 
@@ -186,23 +204,50 @@ class EdgeRuntime:
                 yield self._back(front)
 
     def _front(self, frame: StereoFrame) -> _Front:
-        """rectify -> mask -> extract (+ drop dynamic keypoints) -> stereo match."""
+        """rectify -> (mask | extract) -> drop dynamic candidates -> stereo match.
+
+        Stages timed: ``mask`` is the provider's own time in its thread, ``mask_wait`` how long
+        extraction then waited for it (the wall time the mask costs the front end), ``extract``
+        includes that wait.
+        """
         ms: dict[str, float] = {}
         t = time.perf_counter()
         rect = self.rectifier.rectify(frame)
         t = self._lap(ms, "rectify", t)
-        mask = self.masks.mask_for(rect)
-        t = self._lap(ms, "mask", t)
+        mask: BoolMask | None = None
+        fut: Future[tuple[BoolMask | None, float]] | None = None
+        if self._mask_pool is not None:
+            fut = self._mask_pool.submit(self._timed_mask, rect)
+        else:
+            ms["mask"] = 0.0
+
+        def wait_for_mask() -> BoolMask | None:
+            nonlocal mask
+            assert fut is not None
+            t0 = time.perf_counter()
+            mask, ms["mask"] = fut.result()
+            ms["mask_wait"] = (time.perf_counter() - t0) * 1e3
+            return mask
+
+        dynamic = None if fut is None else wait_for_mask
         if self.config.mono:
-            kps, _ = self.frontend.process_mono(rect.left, mask)
+            kps, _ = self.frontend.process_mono(rect.left, dynamic)
             slam_frame = Frame.from_mono(frame.index, frame.t_ns, kps, self.camera)
             self._lap(ms, "extract", t)
         else:
-            fr = self.frontend.process(rect.left, rect.right, mask)
+            fr = self.frontend.process(rect.left, rect.right, dynamic)
             slam_frame = Frame.from_stereo(frame.index, frame.t_ns, fr.stereo, self.camera)
             ms["extract"] = fr.timings.extract_ms
             ms["match"] = fr.timings.match_ms
-        return _Front(frame.index, frame.t_ns, rect.left.shape[:2], mask, slam_frame, ms)
+        if fut is not None and "mask" not in ms:  # no candidates: the extractor never asked
+            wait_for_mask()
+        left = rect.left if self.overlay is not None else None
+        return _Front(frame.index, frame.t_ns, rect.left.shape[:2], mask, slam_frame, ms, left)
+
+    def _timed_mask(self, rect: StereoFrame) -> tuple[BoolMask | None, float]:
+        t0 = time.perf_counter()
+        mask = self.masks.mask_for(rect)
+        return mask, (time.perf_counter() - t0) * 1e3
 
     def _back(self, front: _Front) -> FrameResult:
         """track -> publish (+ save mask) -> outlier log."""
@@ -217,6 +262,9 @@ class EdgeRuntime:
         if self.mask_sink is not None:
             self.mask_sink.write(front.t_ns, mask, front.shape)
         t = self._lap(ms, "publish", t)
+        if self.overlay is not None and front.left is not None:
+            self.overlay.write(front.index, front.t_ns, front.left, mask, slam_frame)
+            t = self._lap(ms, "overlay", t)
         recovered = tuple(self._recovered_result(f, res.map_id) for f in res.recovered)
         if self.outlier_log is not None:
             self._log_in_order(slam_frame, res.state, res.map_id, res.T_world_cam,
@@ -305,6 +353,9 @@ class EdgeRuntime:
         self._held = []
         self.mapping.stop()
         self.frontend.close()
+        if self._mask_pool is not None:
+            self._mask_pool.shutdown(wait=True)
+            self._mask_pool = None
 
     def summary(self) -> dict[str, Any]:
         """Counts, the mean milliseconds of every stage so far and the median of the last 4096."""

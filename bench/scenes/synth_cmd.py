@@ -4,6 +4,7 @@
     edge-bench synth --list
     edge-bench synth --samples [--out recordings]      # regenerate + check the committed samples
     edge-bench synth --make-samples [--out recordings] # maintainers: render them, write manifest
+    edge-bench synth --long [--cache cache/long]       # the long suite of the paper's tables
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from tqdm import tqdm
 
 from bench.scenes import samples
 from bench.scenes.catalog import PRESETS, SCENE_NAMES, SceneParams
+from bench.scenes.long_suite import DEFAULT_CACHE, render_long_suite
 from bench.scenes.record import DEFAULT_JPEG_QUALITY, write_recording
 from edge.errors import InputError
 
@@ -67,6 +69,11 @@ def register(subparsers: Any) -> None:
                       help="regenerate every committed sample from its manifest and check sha256")
     mode.add_argument("--make-samples", action="store_true",
                       help="render the default sample set into --out and write samples.yaml")
+    mode.add_argument("--long", action="store_true",
+                      help="render the long sequences of bench/suites/long_*.yaml into --cache "
+                           "(those missing; 300-600 frames, 752x480 and 1280x720)")
+    p.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
+                   help="folder of the long sequences (default %(default)s)")
     p.add_argument("--manifest", type=Path, default=Path("recordings/samples.yaml"),
                    help="samples manifest for --samples (default %(default)s)")
     p.set_defaults(func=run)
@@ -108,6 +115,11 @@ def run(args: argparse.Namespace) -> int:
             return 1
         n = len(samples.read_manifest(args.manifest))
         print(f"all {n} samples in {out} regenerated bit for bit (sha256 match {args.manifest})")
+        return 0
+    if args.long:
+        done = render_long_suite(args.cache, progress=_progress)
+        for folder, new in done:
+            print(f"{'rendered' if new else 'present '} {folder}")
         return 0
     if args.make_samples:
         out = args.out if args.out is not None else Path("recordings")

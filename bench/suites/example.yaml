@@ -17,7 +17,7 @@ methods:
   edge-slam:
     command: "{python} -m edge.cli --replay {sequence} --trajectory {output} --no-publish {extra}"
     align: se3
-    vars: {extra: ""}
+    vars: {extra: "--mask none"}
   # With the mask network, once edge-slam has a flag for it (the flag name is a guess):
   # edge-slam-masked:
   #   command: "{python} -m edge.cli --replay {sequence} --trajectory {output} --no-publish {extra}"

@@ -9,7 +9,7 @@ tau: 0.10
 tracking_margin: 0.15
 methods:
   edge-slam-mono:
-    command: "{python} -m edge.cli --replay {sequence} --mono --trajectory {output} --no-publish"
+    command: "{python} -m edge.cli --replay {sequence} --mono --trajectory {output} --no-publish --mask none"
     align: sim3
 sequences:
   - recordings/easy_*

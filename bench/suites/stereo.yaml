@@ -13,7 +13,7 @@ methods:
   edge-slam:
     command: "{python} -m edge.cli --replay {sequence} --trajectory {output} --no-publish {extra}"
     align: se3
-    vars: {extra: ""}
+    vars: {extra: "--mask none"}
   edge-slam-gtmask:
     command: "{python} -m edge.cli --replay {sequence} --trajectory {output} --no-publish {extra}"
     align: se3

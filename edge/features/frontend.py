@@ -20,7 +20,7 @@ import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
-from edge.features.orb import OrbConfig, OrbExtractor
+from edge.features.orb import LazyMask, OrbConfig, OrbExtractor
 from edge.features.pyramid import ImagePyramid
 from edge.features.stereo_match import StereoMatchConfig, match_stereo
 from edge.features.types import Keypoints, StereoKeypoints
@@ -69,10 +69,11 @@ class StereoFrontend:
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="orb-right") if parallel else None
 
     def process(
-        self, left: GrayImage, right: GrayImage, dynamic: BoolMask | None = None
+        self, left: GrayImage, right: GrayImage, dynamic: BoolMask | LazyMask | None = None
     ) -> FrontendResult:
         """Stereo keypoints of one rectified pair; ``dynamic`` (bool ``(h, w)``, left image)
-        marks pixels whose keypoints are dropped."""
+        marks pixels whose keypoints are dropped. A callable ``dynamic`` is called after the
+        left image's FAST candidates are found (see :meth:`OrbExtractor.extract`)."""
         t0 = time.perf_counter()
         future: Future[tuple[Keypoints, ImagePyramid]] | None = None
         if self._pool is not None:
@@ -85,7 +86,7 @@ class StereoFrontend:
         return FrontendResult(stereo, pl, FrontendTimings((t1 - t0) * 1e3, (t2 - t1) * 1e3))
 
     def process_mono(
-        self, left: GrayImage, dynamic: BoolMask | None = None
+        self, left: GrayImage, dynamic: BoolMask | LazyMask | None = None
     ) -> tuple[Keypoints, ImagePyramid]:
         """Left keypoints only (monocular mode), dynamic pixels dropped as in :meth:`process`."""
         return self._left.extract(left, exclude=dynamic)

@@ -30,7 +30,7 @@ run in two threads; see :mod:`edge.features.frontend`.
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -43,6 +43,9 @@ from edge.features.pyramid import ImagePyramid, build_pyramid
 from edge.features.types import DESCRIPTOR_BYTES, N_LEVELS, SCALE_FACTOR, Keypoints
 from edge.mask.filter import dynamic_at
 from edge.types import BoolMask, GrayImage
+
+#: A mask that may still be being computed: called once, when the extractor needs it.
+LazyMask = Callable[[], BoolMask | None]
 
 log = logging.getLogger(__name__)
 
@@ -108,22 +111,27 @@ class OrbExtractor:
         )
 
     def extract(
-        self, image: GrayImage, exclude: BoolMask | None = None
+        self, image: GrayImage, exclude: BoolMask | LazyMask | None = None
     ) -> tuple[Keypoints, ImagePyramid]:
         """Keypoints of ``image`` (uint8 ``(h, w)``) and the pyramid they were found on.
 
         ``exclude`` (bool ``(h, w)``, True = do not use) removes candidates on those pixels
         *before* the per-level quotas are filled, so the target count is met from the rest.
-        Keypoints come sorted by octave. Their ``response`` is the FAST score.
+        It may be a callable returning the mask (or ``None``): it is called once the pyramid and
+        the FAST candidates exist, so a mask computed in another thread meanwhile (the mask
+        network) costs only what is left of it. Keypoints come sorted by octave. Their
+        ``response`` is the FAST score.
         """
         c = self.config
         h, w = image.shape
-        if exclude is not None and exclude.shape != image.shape:
-            raise ValueError(f"exclude mask {exclude.shape} does not match image {image.shape}")
         pyramid = build_pyramid(image, c.n_levels, c.scale_factor)
         n_total = c.n_features if c.n_features is not None else features_for_size(w, h)
         quotas = level_quotas(n_total, c.n_levels, c.scale_factor)
         cand = self._candidates(pyramid)
+        if callable(exclude):
+            exclude = exclude()
+        if exclude is not None and exclude.shape != image.shape:
+            raise ValueError(f"exclude mask {exclude.shape} does not match image {image.shape}")
         if cand is None:
             return Keypoints.empty(), pyramid
         cv_kps, xy, resp, level, cell = cand

@@ -45,16 +45,18 @@ def test_open_replay_explains_what_it_expected(tmp_path: Path) -> None:
 
 def test_replay_command_reads_rectifies_and_reports_stages(
         native: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["--replay", str(native), "--no-publish"]) == 0
+    assert main(["--replay", str(native), "--no-publish", "--mask", "none"]) == 0
     out = capsys.readouterr().out
     assert f"replayed 5 frames from {native} (native, 96x64, rectified here)" in out
     assert "read " in out and "rectify " in out and "ms/frame" in out
 
 
 def test_max_frames_and_loop(native: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["--replay", str(native), "--max-frames", "3", "--no-publish"]) == 0
+    assert main(["--replay", str(native), "--max-frames", "3", "--no-publish",
+                 "--mask", "none"]) == 0
     assert "replayed 3 frames" in capsys.readouterr().out
-    assert main(["--replay", str(native), "--loop", "--max-frames", "12", "--no-publish"]) == 0
+    assert main(["--replay", str(native), "--loop", "--max-frames", "12", "--no-publish",
+                 "--mask", "none"]) == 0
     assert "replayed 12 frames" in capsys.readouterr().out
 
 
@@ -64,20 +66,21 @@ def test_rectified_recording_is_passed_through(tmp_path: Path,
     with RecordingWriter(tmp_path / "r", cal, encoding="gray8") as w:
         for f in frames(cal, 2, with_truth=False):
             w.write(f)
-    assert main(["--replay", str(tmp_path / "r"), "--no-publish"]) == 0
+    assert main(["--replay", str(tmp_path / "r"), "--no-publish", "--mask", "none"]) == 0
     assert "already rectified" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--mask", "/nonexistent/masks"], "--mask: not 'none', 'gt' or an existing folder"),
+        (["--mask", "/nonexistent/masks"],
+         "--mask: not model, none, gt, lk, a .onnx/.json model or an existing folder"),
         (["--max-frames", "0"], "--max-frames must be positive"),
     ],
 )
 def test_refusals_are_one_line(native: Path, capsys: pytest.CaptureFixture[str],
                                extra: list[str], message: str) -> None:
-    assert main(["--replay", str(native), "--no-publish", *extra]) == 2
+    assert main(["--replay", str(native), "--no-publish", "--mask", "none", *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("edge-slam: error: ") and message in err[-1]
     assert not any("Traceback" in line for line in err)
@@ -85,7 +88,7 @@ def test_refusals_are_one_line(native: Path, capsys: pytest.CaptureFixture[str],
 
 def test_bad_recording_is_one_line(native: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (native / "frames.csv").write_text("t_ns,offset,size\n1,0,x\n")
-    assert main(["--replay", str(native), "--no-publish"]) == 2
+    assert main(["--replay", str(native), "--no-publish", "--mask", "none"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"edge-slam: error: {native / 'frames.csv'}: row 2: expected three integers " \
                   "'t_ns,offset,size', got '1,0,x'"

@@ -46,7 +46,7 @@ def test_writes_trajectory_outlier_log_masks_and_a_summary(
 def test_max_frames_and_loop_keep_timestamps_increasing(recording: Path, tmp_path: Path) -> None:
     traj = tmp_path / "t.txt"
     rc = main(["--replay", str(recording), "--loop", "--max-frames", "14", "--trajectory",
-               str(traj), "--no-publish"])
+               str(traj), "--no-publish", "--mask", "none"])
     assert rc == 0
     est = read_tum(traj)  # read_tum rejects timestamps that do not increase
     assert 10 <= len(est) <= 14
@@ -69,5 +69,5 @@ def test_a_euroc_folder_replays_too(recording: Path, tmp_path: Path) -> None:
         write_euroc(tmp_path / "euroc", frames, src.calibration)
     traj = tmp_path / "t.txt"
     assert main(["--replay", str(tmp_path / "euroc"), "--trajectory", str(traj),
-                 "--no-publish"]) == 0
+                 "--no-publish", "--mask", "none"]) == 0
     assert read_tum(traj).t_ns.tolist() == [f.t_ns for f in frames]

@@ -1,0 +1,121 @@
+"""``--mask``: from the command line's words to a mask provider and the id it publishes.
+
+    --mask model          the shipped network, models/dynamic.json (the default)
+    --mask FILE.onnx      a network next to its manifest (FILE.json; NAME.int8.onnx -> NAME.json)
+    --mask FILE.json      a manifest
+    --mask none           no mask
+    --mask gt             the recording's ground-truth masks
+    --mask lk             the geometric baseline (rotation-compensated Lucas-Kanade flow)
+    --mask DIR            a folder of <t_ns>.png masks
+
+``--mask-precision auto|fp32|int8`` picks the network's file (auto: a timed probe at start-up);
+naming ``FILE.int8.onnx`` means int8. Every check (manifest, sha256, the graph's input and
+output) happens here, before the first frame; a problem is one :class:`edge.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from edge.errors import InputError, ModelError
+from edge.mask.base import MaskProvider, NullMask
+from edge.mask.folder import FolderMask
+from edge.mask.gt import GroundTruthMask
+from edge.mask.lk import LucasKanadeMask
+from edge.mask.manifest import DEFAULT_MANIFEST, load_manifest, manifest_path_for
+from edge.mask.model import OnnxMask
+from edge.types import RectifiedCamera
+
+#: The repository root (where models/ lives in a source checkout or an editable install).
+_REPO = Path(__file__).resolve().parents[2]
+
+
+def add_mask_arguments(p: argparse.ArgumentParser) -> None:
+    """``--mask``, ``--mask-precision``, ``--mask-threads``."""
+    p.add_argument("--mask", default="model", metavar="model|FILE.onnx|none|gt|lk|DIR",
+                   help="dynamic-pixel masks; keypoints on dynamic pixels are dropped before "
+                        "stereo matching. model (default): the shipped network "
+                        "models/dynamic.json; FILE.onnx: a network with its manifest; none; "
+                        "gt: the recording's ground truth; lk: the optical-flow baseline; DIR: "
+                        "a folder of <t_ns>.png (non-zero = dynamic)")
+    p.add_argument("--mask-precision", default="auto", choices=("auto", "fp32", "int8"),
+                   help="network precision; auto times both at start-up and keeps the faster "
+                        "(default %(default)s)")
+    p.add_argument("--mask-threads", type=int, default=None, metavar="N",
+                   help="ONNX Runtime threads (default: half the CPU cores, at least 1)")
+
+
+@dataclass(frozen=True)
+class MaskChoice:
+    """The provider, the id that travels in mask/status messages, and a line for the summary."""
+
+    provider: MaskProvider
+    model_id: str
+    label: str
+
+
+def default_manifest() -> Path:
+    """``models/dynamic.json`` in the current directory if there, else in the repository."""
+    return DEFAULT_MANIFEST if DEFAULT_MANIFEST.is_file() else _REPO / DEFAULT_MANIFEST
+
+
+def _network(manifest: Path, precision: str, threads: int, named: Path | None) -> MaskChoice:
+    m = load_manifest(manifest)
+    if named is not None:
+        match = [p for p, f in m.files.items() if f.path == named.resolve()]
+        if not match:
+            raise ModelError(named, f"is not a network listed in its manifest {manifest}")
+        if precision == "auto":
+            precision = match[0]
+        elif precision != match[0]:
+            raise ModelError(named, f"is the {match[0]} network; --mask-precision says "
+                                    f"{precision} (give the other file or drop the option)")
+    net = OnnxMask(m, precision=precision, threads=threads)
+    probe = ", ".join(f"{p} {ms:.2f} ms" for p, ms in net.probe_ms.items())
+    how = "timed probe" if precision == "auto" else "forced"
+    return MaskChoice(net, net.model_id,
+                      f"model {net.model_id} ({net.precision}, {how}: {probe}; input "
+                      f"{m.width}x{m.height}, {net.threads} thread(s))")
+
+
+def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
+              precision: str = "auto", threads: int | None = None) -> MaskChoice:
+    """The provider ``--mask spec`` names (see the module docstring).
+
+    Raises:
+        InputError: (or a subclass) for anything unusable, in one line naming what to do.
+    """
+    n_threads = threads if threads is not None else max(1, (os.cpu_count() or 2) // 2)
+    if n_threads < 1:
+        raise InputError(None, f"--mask-threads must be at least 1, got {n_threads}")
+    if spec == "model":
+        manifest = default_manifest()
+        if not manifest.is_file():
+            raise ModelError(manifest, "the shipped mask model is not here: train it "
+                             "(edge-train, see docs/mask_model.md) so that models/dynamic.json "
+                             "exists, or choose another --mask (none, gt, lk, FILE.onnx, DIR)")
+        return _network(manifest, precision, n_threads, None)
+    if spec == "none":
+        return MaskChoice(NullMask(), "none", "none")
+    if spec == "gt":
+        if recording is None:
+            raise InputError(None, "--mask gt needs --replay (a live camera has no ground truth)")
+        return MaskChoice(GroundTruthMask(recording), "gt", "ground truth (the recording's)")
+    if spec == "lk":
+        lk = LucasKanadeMask(camera)
+        return MaskChoice(lk, "lk", f"lk (rotation-compensated Lucas-Kanade flow, residual > "
+                                    f"{lk.threshold_px:g} px, grid {lk.grid_px} px)")
+    path = Path(spec)
+    if spec.endswith(".onnx"):
+        if not path.is_file():
+            raise ModelError(path, "--mask: the network file does not exist")
+        return _network(manifest_path_for(path), precision, n_threads, path)
+    if spec.endswith(".json"):
+        return _network(path, precision, n_threads, None)
+    if not path.is_dir():
+        raise InputError(path, "--mask: not model, none, gt, lk, a .onnx/.json model or an "
+                               "existing folder of masks")
+    return MaskChoice(FolderMask(path), f"dir:{path.name}", f"folder {path}")
