@@ -65,7 +65,7 @@ class LucasKanadeMask:
     Args:
         camera: the rectified camera (``fx, fy, cx, cy`` of the left image).
         threshold_px: residual displacement above which a point is dynamic (the paper: 2 px).
-        grid_px: spacing of the tracked points; ``None``: 8 px at 752 wide, scaled with the width.
+        grid_px: spacing of the tracked points; ``None``: 12 px at 752 wide, scaled with the width.
         ransac_iters: rotation hypotheses tried (each from two tracks).
         seed: seed of the hypotheses' sampling (runs are reproducible).
     """
@@ -76,7 +76,7 @@ class LucasKanadeMask:
                  grid_px: int | None = None, ransac_iters: int = 64, seed: int = 0) -> None:
         self.camera = camera
         self.threshold_px = threshold_px
-        self.grid_px = grid_px if grid_px is not None else max(4, round(8 * camera.width / 752))
+        self.grid_px = grid_px if grid_px is not None else max(4, round(12 * camera.width / 752))
         self.ransac_iters = ransac_iters
         self._rng = np.random.default_rng(seed)
         self._prev: GrayImage | None = None
@@ -139,7 +139,7 @@ class LucasKanadeMask:
         h, w = img.shape
         pts = self._points(h, w)
         back, status, _ = cv2.calcOpticalFlowPyrLK(
-            img, prev, pts, None, winSize=(15, 15), maxLevel=3,
+            img, prev, pts, None, winSize=(11, 11), maxLevel=3,
             criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.03),
             minEigThreshold=1e-3,
         )
