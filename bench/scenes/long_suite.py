@@ -31,12 +31,12 @@ DEFAULT_CACHE = Path("cache/long")
 LONG_SEQUENCES: tuple[tuple[str, str, int], ...] = (
     ("veryhard_dragon", "752x480", 400),
     ("staticcam_dragon", "752x480", 400),
-    ("hard_dragon", "752x480", 600),
     ("veryhard_car", "752x480", 400),
-    ("hard_car", "752x480", 450),
-    ("static_book", "752x480", 300),
-    ("hard_dragon", "1280x720", 300),
     ("veryhard_dragon", "1280x720", 300),
+    ("hard_dragon", "752x480", 600),
+    ("static_book", "752x480", 300),
+    ("hard_car", "752x480", 450),
+    ("hard_dragon", "1280x720", 300),
 )
 
 
