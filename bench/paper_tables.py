@@ -2,6 +2,9 @@
 
     python -m bench.paper_tables stereo=results/A/results.json mono=results/B/results.json
 
+A mode may be given several times (suites run in parts over different sequences): its results
+are merged (sequences, runs and table rows; each sequence must be in one part only).
+
 Prints, in the shape of the paper's tables (methods as rows, modes as columns):
 
 1. **Penalized ATE RMSE** (m): the mean over the sequences with a moving camera of each
@@ -27,6 +30,21 @@ from typing import Any
 def _load(path: Path) -> dict[str, Any]:
     data: dict[str, Any] = json.loads(path.read_text())
     return data
+
+
+def merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """One results object from parts over disjoint sequences (the first part's params)."""
+    out: dict[str, Any] = {"methods": [], "params": parts[0]["params"], "sequences": [],
+                           "table": {}, "runs": []}
+    for part in parts:
+        out["methods"] += [m for m in part["methods"] if m not in out["methods"]]
+        for seq in part["sequences"]:
+            if seq["name"] in out["table"]:
+                raise ValueError(f"sequence {seq['name']} is in two parts")
+            out["sequences"].append(seq)
+            out["table"][seq["name"]] = part["table"][seq["name"]]
+        out["runs"] += part["runs"]
+    return out
 
 
 def _dynamic(res: dict[str, Any]) -> list[str]:
@@ -108,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args:
         print(__doc__.strip().split("\n\n")[1], file=sys.stderr)
         return 2
-    results: dict[str, dict[str, Any]] = {}
+    parts: dict[str, list[dict[str, Any]]] = {}
     for a in args:
         mode, sep, path = a.partition("=")
         if not sep:
@@ -118,10 +136,15 @@ def main(argv: list[str] | None = None) -> int:
         if p.is_dir():
             p = p / "results.json"
         try:
-            results[mode] = _load(p)
+            parts.setdefault(mode, []).append(_load(p))
         except (OSError, json.JSONDecodeError, KeyError) as e:
             print(f"paper_tables: error: {p}: cannot read results ({e})", file=sys.stderr)
             return 2
+    try:
+        results = {mode: merge(ps) for mode, ps in parts.items()}
+    except (ValueError, KeyError) as e:
+        print(f"paper_tables: error: {e}", file=sys.stderr)
+        return 2
     print(tables(results), end="")
     return 0
 

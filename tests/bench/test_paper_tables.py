@@ -49,6 +49,15 @@ def test_tables_average_the_moving_sequences_and_count_false_starts() -> None:
     assert paper_tables.false_starts(mono, "none", mono=True) == (1, 1)
     assert paper_tables.false_starts(mono, "gt", mono=True) == (0, 1)
     text = paper_tables.tables({"stereo": stereo, "mono": mono})
+    a, b = dict(stereo), dict(stereo)
+    a["sequences"], b["sequences"] = stereo["sequences"][:1], stereo["sequences"][1:]
+    a["runs"] = [r for r in stereo["runs"] if r["sequence"] == "hard"]
+    b["runs"] = [r for r in stereo["runs"] if r["sequence"] != "hard"]
+    merged = paper_tables.merge([a, b])
+    assert paper_tables.penalized_ate(merged, "none") == pytest.approx(0.14)
+    assert paper_tables.success_rate(merged, "none") == 0.5
+    with pytest.raises(ValueError, match="in two parts"):
+        paper_tables.merge([stereo, stereo])
     assert "| none | 0.1400 | 0.1400 |" in text
     assert "| none | 50.0% | 0.0% |" in text and "| gt | 0/1 | 0/1 |" in text
 
