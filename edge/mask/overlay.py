@@ -5,7 +5,7 @@
 * the dynamic mask tinted red (the pixels whose keypoints are dropped);
 * the keypoints the SLAM kept: green where tracking found them an inlier, yellow an outlier,
   blue when they matched no map point;
-* the keypoints the mask dropped, as red crosses: corners that an unmasked extractor (the same
+* the keypoints the mask dropped, as magenta crosses: corners that an unmasked extractor (the same
   ORB settings, run again on this image for the picture only) picks on masked pixels;
 * a caption: frame index, mask id, kept / dropped counts.
 
@@ -33,6 +33,7 @@ _RED = (40, 40, 230)
 _GREEN = (60, 200, 60)
 _YELLOW = (0, 220, 240)
 _BLUE = (230, 140, 40)
+_MAGENTA = (255, 80, 255)
 
 
 class OverlayWriter:
@@ -98,7 +99,7 @@ class OverlayWriter:
             on_mask = unmasked.xy[dynamic_at(unmasked.xy, mask)]
             n_dropped = int(on_mask.shape[0])
             for x, y in np.rint(on_mask).astype(int):
-                cv2.drawMarker(img, (int(x), int(y)), _RED, cv2.MARKER_TILTED_CROSS, 7, 1)
+                cv2.drawMarker(img, (int(x), int(y)), _MAGENTA, cv2.MARKER_TILTED_CROSS, 7, 1)
         xy = np.rint(frame.keypoints.xy).astype(int)
         matched = frame.point_rows >= 0
         for i, (x, y) in enumerate(xy):
