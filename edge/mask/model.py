@@ -150,26 +150,26 @@ class OnnxMask:
         return sess
 
     def _probe(self) -> dict[str, float]:
-        """Median ms per inference of each open session on a fixed probe image; checks the
-        output's shape and type on the first run."""
+        """Median ms per inference of each open session on a fixed probe image (runs of the
+        precisions interleaved); checks the output's shape and type on the first run."""
         m = self.manifest
         rng = np.random.default_rng(0)
         img = rng.integers(0, 256, (m.height, m.width), dtype=np.uint8)
         self._normalise(img)
-        out: dict[str, float] = {}
         for p, sess in self._sessions.items():
             prob = self._run(sess)
             if prob.shape != (1, 1, m.height, m.width) or prob.dtype != np.float32:
                 raise ModelError(m.files[p].path, f"output {m.output_name!r} is {prob.dtype} "
                                  f"{list(prob.shape)}, not float32 [1, 1, {m.height}, {m.width}]")
             self._run(sess)
-            times = []
-            for _ in range(PROBE_RUNS):
+        # Interleaved, so that load from other processes hits both precisions alike.
+        times: dict[str, list[float]] = {p: [] for p in self._sessions}
+        for _ in range(PROBE_RUNS):
+            for p, sess in self._sessions.items():
                 t0 = time.perf_counter()
                 self._run(sess)
-                times.append((time.perf_counter() - t0) * 1e3)
-            out[p] = float(np.median(times))
-        return out
+                times[p].append((time.perf_counter() - t0) * 1e3)
+        return {p: float(np.median(t)) for p, t in times.items()}
 
     def _run(self, sess: ort.InferenceSession) -> F32:
         m = self.manifest
