@@ -1,9 +1,10 @@
 """Step 5, the training procedure over all recordings.
 
 * ``superimpose`` (the paper): one network per recording, trained on its propagated masks; every
-  network inferred on every recording; per frame the inferred masks superimposed (their union)
-  with the frame's own propagated mask; the final network trained on all of them. An object that
-  is still in one recording but moved in another is then labelled in both.
+  network inferred on every frame of every recording; per frame the inferred masks superimposed
+  (their union); the final network trained on all of them. An object that is still in one
+  recording but moved in another is then labelled in both, and each net's inference is a
+  smoothed version of the labels it learnt from.
 * ``union``: one network trained on the propagated masks of all recordings.
 
 The result is cached in ``WORK/train/<procedure>/`` under the key of its inputs.
@@ -70,6 +71,9 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
     info: dict[str, Any] = {"procedure": cfg.procedure}
     if cfg.procedure == "superimpose" and len(results) > 1:
         frames = [all_frames(r) for r in results]
+        # the paper: the final net learns from the superimposed *inferred* masks of the
+        # per-object nets (on every frame of every recording), not from the propagated ones
+        labels = [{} for _ in results]
         for k, r in enumerate(results):
             p = train_params(cfg, cfg.steps_per_object, 1 + k)
             def tick(s: int, _loss: float, n: str = r.name, t: int = p.steps) -> None:

@@ -120,7 +120,7 @@ def default_grid_px(width: int) -> float:
 def slam_command(recording: Path, log_path: Path) -> list[str]:
     """The runtime's command line for one labelling run."""
     return [sys.executable, "-m", "edge.cli", "--replay", str(recording), "--mono",
-            "--outlier-log", str(log_path), "--no-publish"]
+            "--mask", "none", "--outlier-log", str(log_path), "--no-publish"]
 
 
 def run_slam(recording: Path, out_dir: Path, runs: int, jobs: int,

@@ -221,6 +221,8 @@ def refine_step(hv: Harvest, dynamic: NDArray[np.int64], moving: NDArray[np.bool
             for i, m in select_anchors(ev.masks).items():
                 anchors[i] = anchors[i] | m if i in anchors else m
         progress("refine", name, len(events), len(events))
+        # and across events: one object seldom changes size much within a recording
+        anchors = select_anchors(anchors)
         tiles = [masks_io.overlay(imgs[i], m, [ev.box_near(i) for ev in events
                                                if i in ev.masks], f"{name} #{i}")
                  for i, m in sorted(anchors.items())]

@@ -35,9 +35,12 @@ class PropagateParams:
     max_fit_growth: float = 1.03
 
 
-def select_anchors(masks: dict[int, BoolMap]) -> dict[int, BoolMap]:
-    """Drop refined masks that disagree with the others of their event: area off the median
-    by more than 2x, or centroid further than one object size from the median centroid."""
+def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33
+                   ) -> dict[int, BoolMap]:
+    """Drop refined masks that disagree with the others of their event: area off the median by
+    more than ``area_band`` times (an object's size changes little over a second; a partial
+    mask at the motion onset or one leaking into the background does), or centroid further than
+    1.5 object sizes from the median centroid."""
     if len(masks) <= 2:
         return dict(masks)
     area = {i: float(m.sum()) for i, m in masks.items()}
@@ -46,7 +49,7 @@ def select_anchors(masks: dict[int, BoolMap]) -> dict[int, BoolMap]:
     med_c = np.median(np.stack(list(cen.values())), axis=0)
     size = np.sqrt(med_a)
     return {i: m for i, m in masks.items()
-            if 0.5 * med_a <= area[i] <= 2.0 * med_a
+            if med_a / area_band <= area[i] <= area_band * med_a
             and float(np.linalg.norm(cen[i] - med_c)) <= 1.5 * size}
 
 

@@ -44,6 +44,8 @@ class RefineParams:
     max_core_fraction: float = 0.6
     grabcut_iters: int = 4
     max_frames_per_event: int = 9
+    texture_quantile: float = 0.5
+    tighten: float = 0.7
 
 
 @dataclass
@@ -142,6 +144,7 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
     cx1, cy1 = min(h.width, x1 + pad), min(h.height, y1 + pad)
     votes = np.zeros((cy1 - cy0, cx1 - cx0), np.int32)
     seen = np.zeros_like(votes)
+    rsum = np.zeros(votes.shape, np.float64)
     pairs = 0
     for d in (p.gap, 2 * p.gap, -p.gap, -2 * p.gap):
         j = i + d
@@ -152,9 +155,11 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
         geom = choose_model(PairGeometry.from_poses(h.K, h.T_world_cam[i], h.T_world_cam[j]),
                             a, b, xy[inl])
         res, ok = dense_motion(geom, np.ascontiguousarray(a[cy0:cy1, cx0:cx1]),
-                               np.ascontiguousarray(b[cy0:cy1, cx0:cx1]), offset=(cx0, cy0))
+                               np.ascontiguousarray(b[cy0:cy1, cx0:cx1]),
+                               texture_quantile=p.texture_quantile, offset=(cx0, cy0))
         votes += (ok & (res > thr)).astype(np.int32)
         seen += ok.astype(np.int32)
+        rsum += np.where(ok, res, 0.0)
         pairs += 1
     if pairs == 0:
         return None
@@ -181,7 +186,18 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
         got = near[sy, sx]
         score += np.bincount(got[got > 0], minlength=n_lab)[1:]
     best = 1 + int(np.argmax(score))
-    core[cy0:cy1, cx0:cx1] = lab == best
+    blob = lab == best
+    # dense flow bleeds across the object's outline: its residual fades from the object's
+    # value to zero over several pixels; keep the part moving at least `tighten` x as much as
+    # the blob's median (pixels with no reliable measure keep the blob's verdict)
+    mean_res = rsum / np.maximum(seen, 1)
+    measured = blob & (seen > 0)
+    if p.tighten > 0 and measured.sum() > 10:
+        level = p.tighten * float(np.median(mean_res[measured]))
+        tight = blob & ((mean_res >= level) | (seen == 0))
+        tight8 = cv2.morphologyEx(tight.astype(np.uint8), cv2.MORPH_CLOSE, ker)
+        blob = keep_touching(tight8 > 0, blob & (mean_res >= level)) & blob
+    core[cy0:cy1, cx0:cx1] = blob
     return core
 
 

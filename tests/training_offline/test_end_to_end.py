@@ -1,0 +1,81 @@
+"""edge-train end to end on one committed recording, with its ground truth removed first:
+the trainer must not need it. Then, and only then, the ground truth of the original measures
+each step (the windows fire once the object moves, the masks cover it), the rerun reuses every
+finished step, and the exported model follows the contract."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+from bench import trainer_eval
+from training_offline.cli import main
+from training_offline.workdir import file_sha256
+
+REC = Path(__file__).resolve().parents[2] / "recordings" / "easy_car"
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path, float]:
+    d = tmp_path_factory.mktemp("e2e")
+    rec = d / "easy_car"
+    shutil.copytree(REC, rec)
+    for gt in ("masks.bin", "masks.csv", "groundtruth.txt"):
+        (rec / gt).unlink()
+    out, work = d / "models" / "car.onnx", d / "work"
+    args = [str(rec), "--out", str(out), "--work", str(work), "--runs", "2",
+            "--steps", "30", "--steps-per-object", "5"]
+    t = time.perf_counter()
+    assert main(args) == 0
+    first = time.perf_counter() - t
+    return rec, out, work, first
+
+
+@pytest.mark.slow
+def test_steps_against_ground_truth(trained: tuple[Path, Path, Path, float]) -> None:
+    _, _, work, _ = trained
+    m = trainer_eval.step_metrics(work, "easy_car", REC)
+    onset = m["first_moving_frame"]
+    w = m["windows"]
+    assert w["frames_hit"] > 0
+    assert w["first_hit_frame"] >= onset - 5  # pooled frames may start a little before
+    assert m["refined_iou"] > 0.5
+    assert m["propagated_frames"] == m["frames"]
+    assert m["propagated_iou"]["all"] > 0.45
+    assert m["propagated_iou"]["before_motion"] > 0.4  # the still object is masked too
+    for f in ("windows/easy_car/S_over_time.png", "refine/easy_car/refined.png",
+              "propagate/easy_car/contact_sheet.png"):
+        assert (work / f).stat().st_size > 1000, f
+
+
+@pytest.mark.slow
+def test_model_files_and_manifest(trained: tuple[Path, Path, Path, float]) -> None:
+    rec, out, _, _ = trained
+    man = json.loads(out.with_suffix(".json").read_text())
+    assert man["format"] == "edge.mask-model/1"
+    assert man["files"]["fp32"]["sha256"] == file_sha256(out)
+    int8 = out.with_name("car.int8.onnx")
+    assert man["files"]["int8"]["sha256"] == file_sha256(int8)
+    assert man["metrics"]["onnx_vs_torch_max_abs_diff"] < 1e-3
+    assert man["latency_ms"]["fp32"] > 0 and man["latency_ms"]["int8"] > 0
+    assert man["training"]["recordings"][0]["frames_sha256"] == file_sha256(rec / "frames.bin")
+    assert man["training"]["recordings"][0]["masked_frames"] == 120
+
+
+@pytest.mark.slow
+def test_rerun_reuses_finished_steps(trained: tuple[Path, Path, Path, float],
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    rec, out, work, first = trained
+    marks = sorted(work.glob("*/*/step.json"))
+    before = {p: p.stat().st_mtime_ns for p in marks}
+    t = time.perf_counter()
+    assert main([str(rec), "--out", str(out), "--work", str(work), "--runs", "2",
+                 "--steps", "30", "--steps-per-object", "5"]) == 0
+    again = time.perf_counter() - t
+    assert {p: p.stat().st_mtime_ns for p in marks} == before
+    assert again < first
+    assert "trained car-" in capsys.readouterr().out
