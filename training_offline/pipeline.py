@@ -45,6 +45,7 @@ from training_offline.windows import WindowParams, score_windows
 from training_offline.workdir import (
     StepDir,
     code_key,
+    package_key,
     recording_fingerprint,
     stable_key,
     write_json,
@@ -133,7 +134,8 @@ def harvest_step(rec: Path, name: str, fp: str, work: Path, cfg: TrainerConfig,
     runs = cfg.runs
     min_runs = cfg.min_runs or default_min_runs(runs)
     params = {"runs": runs, "min_runs": min_runs, "recording": fp,
-              "code": code_key("training_offline.harvest", "edge.record.outlier_log")}
+              "code": code_key("training_offline.harvest", "edge.record.outlier_log"),
+              "slam": package_key("edge.slam", "edge.features")}
     step = StepDir(work / "harvest", name, stable_key("harvest", params), params)
     merged = step.path / "merged.npz"
     if step.done():

@@ -37,20 +37,29 @@ class PropagateParams:
 
 def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33
                    ) -> dict[int, BoolMap]:
-    """Drop refined masks that disagree with the others of their event: area off the median by
-    more than ``area_band`` times (an object's size changes little over a second; a partial
-    mask at the motion onset or one leaking into the background does), or centroid further than
-    1.5 object sizes from the median centroid."""
-    if len(masks) <= 2:
+    """Keep the largest group of refined masks that agree with each other; drop the rest.
+
+    Two masks agree when their areas are within ``area_band`` times (an object's size changes
+    little over a second; a partial mask at the motion onset, or one leaking into the
+    background, does not) and their centroids are within 1.5 object sizes. The group is the
+    one around the mask that agrees with most others (a consensus, so that half of the masks
+    may be wrong without pulling the choice their way).
+    """
+    if len(masks) <= 1:
         return dict(masks)
-    area = {i: float(m.sum()) for i, m in masks.items()}
-    cen = {i: np.argwhere(m).mean(axis=0) for i, m in masks.items()}
-    med_a = float(np.median(list(area.values())))
-    med_c = np.median(np.stack(list(cen.values())), axis=0)
-    size = np.sqrt(med_a)
-    return {i: m for i, m in masks.items()
-            if med_a / area_band <= area[i] <= area_band * med_a
-            and float(np.linalg.norm(cen[i] - med_c)) <= 1.5 * size}
+    keys = sorted(masks)
+    area = np.array([float(masks[i].sum()) for i in keys])
+    cen = np.stack([np.argwhere(masks[i]).mean(axis=0) for i in keys])
+    size = np.sqrt(np.maximum(area, 1.0))
+    ratio = area[:, None] / np.maximum(area[None, :], 1.0)
+    dist = np.linalg.norm(cen[:, None] - cen[None, :], axis=2)
+    agree = (ratio <= area_band) & (ratio >= 1 / area_band) & (
+        dist <= 1.5 * np.minimum(size[:, None], size[None, :]))
+    votes = agree.sum(axis=1)
+    best = int(np.argmax(votes))
+    if votes[best] < 2 and len(keys) > 2:
+        return {}  # nothing agrees with anything: no object, only noise
+    return {keys[j]: masks[keys[j]] for j in np.flatnonzero(agree[best])}
 
 
 def bbox(mask: BoolMap) -> tuple[int, int, int, int]:

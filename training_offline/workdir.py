@@ -70,6 +70,23 @@ def code_key(*modules: str) -> str:
     return h.hexdigest()
 
 
+def package_key(*packages: str) -> str:
+    """sha256 of every module's source in the named packages (``"edge.slam"``): the harvest
+    depends on the whole SLAM, not one file of it."""
+    import importlib.util
+
+    h = hashlib.sha256()
+    for name in packages:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            raise ValueError(f"no package {name}")
+        for root in spec.submodule_search_locations:
+            for f in sorted(Path(root).rglob("*.py")):
+                h.update(f.name.encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 class StepDir:
     """``WORK/<name>/`` for one step; :meth:`done` tells whether its key matches."""
 
