@@ -34,11 +34,14 @@ class LocalBundleAdjuster:
     def __call__(self, slam_map: Map, kf: KeyFrame) -> None:
         with slam_map.lock:
             gathered = self._gather(slam_map, kf)
+            map_id = slam_map.map_id
         if gathered is None:
             return
         problem, kfs, rows, uids = gathered
         result = self.solver(problem, kf.camera)
         with slam_map.lock:
+            if slam_map.map_id != map_id:
+                return  # a new map was started meanwhile: rows index the old table
             self._write_back(slam_map, problem, result, kfs=kfs, rows=rows, uids=uids)
 
     def _gather(

@@ -74,6 +74,7 @@ class LocalMapping:
         self._thread: threading.Thread | None = None
         self._busy = threading.Event()
         self._recent: list[tuple[I64, I64]] = []
+        self._recent_map_id = slam_map.map_id
         self.error: BaseException | None = None
 
     # -- thread control ------------------------------------------------------------------------
@@ -123,6 +124,10 @@ class LocalMapping:
         with m.lock:
             if kf.id not in m.keyframes:
                 return  # the map was reset since
+            if m.map_id != self._recent_map_id:
+                # a new map: the recent rows index the old point table
+                self._recent = []
+                self._recent_map_id = m.map_id
             rows = kf.point_rows[kf.point_rows >= 0]
             m.update_point_stats(rows)
             m.update_covisibility(kf)

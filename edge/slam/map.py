@@ -42,10 +42,15 @@ class Map:
         return kf_id
 
     def reset(self) -> None:
-        """Forget everything and start map ``map_id + 1`` (keyframe ids keep increasing)."""
+        """Forget everything and start map ``map_id + 1``.
+
+        Keyframe ids and point uids keep increasing: both stay unique for the whole run. Point
+        *rows* start again at 0, so whoever keeps rows across calls (local mapping) must check
+        ``map_id`` first.
+        """
         with self.lock:
             self.keyframes.clear()
-            self.points = MapPoints()
+            self.points = MapPoints(first_uid=self.points.next_uid)
             self.map_id += 1
 
     # -- points ----------------------------------------------------------------------------

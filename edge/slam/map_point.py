@@ -1,7 +1,8 @@
 """Map points as one struct-of-arrays table, so tracking can work on them without Python loops.
 
 A point is addressed by its *row*. Rows of erased points are reused; ``uid`` stays unique for
-the life of the process and is what goes into logs. Observations (which keyframe saw the point
+the whole run, across new maps (a new table starts at the old one's :attr:`MapPoints.next_uid`),
+and is what goes into logs. Observations (which keyframe saw the point
 with which keypoint) live in one dict per row. The table is not thread-safe by itself: callers
 hold the owning ``Map``'s lock.
 """
@@ -29,8 +30,9 @@ class MapPoints:
         n_obs ``(c,)`` observation count, a stereo observation counting 2 (ORB-SLAM2's rule).
     """
 
-    def __init__(self, capacity: int = 4096) -> None:
-        self._next_uid = 0
+    def __init__(self, capacity: int = 4096, first_uid: int = 0) -> None:
+        """An empty table of ``capacity`` rows whose first point gets uid ``first_uid``."""
+        self._next_uid = int(first_uid)
         self._free: list[int] = []
         self.size = 0
         self._alloc(capacity)
@@ -48,6 +50,11 @@ class MapPoints:
         self.n_found = np.zeros(capacity, np.int64)
         self.alive = np.zeros(capacity, bool)
         self.n_obs = np.zeros(capacity, np.int64)
+
+    @property
+    def next_uid(self) -> int:
+        """The uid the next added point gets (a table replacing this one starts there)."""
+        return self._next_uid
 
     @property
     def capacity(self) -> int:
