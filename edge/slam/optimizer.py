@@ -6,7 +6,9 @@ The scheme follows ORB-SLAM2's motion-only bundle adjustment: 4 rounds of 10 Gau
 re-tested against the chi-square threshold of its kind (5.991 for a monocular observation with
 2 degrees of freedom, 7.815 for a stereo one with 3) and flagged inlier or outlier; the next
 round optimises over the inliers only. The flags after the last round are the labels the
-trainer learns from.
+trainer learns from. A match whose point is not in front of the camera at the current estimate
+is left out of that iteration's normal equations (its projection, and so its Jacobian, is
+meaningless there) and is an outlier at the end of the round.
 
 Everything is vectorised: one ``(n, 3, 6)`` Jacobian per iteration, ``H = J^T W J`` by einsum.
 """
@@ -72,13 +74,27 @@ class PoseResult:
     n_inliers: int
 
 
+#: Camera-frame depth (m) a point needs to count as in front of the camera.
+MIN_DEPTH_M: float = 1e-6
+#: Within an iteration a point also needs this fraction of the median depth of the matches:
+#: just in front of the camera plane its Jacobian (~ f x / z^2) outweighs every other match
+#: even under the Huber kernel. (Scale-free, so it holds for monocular maps too.)
+MIN_DEPTH_OF_MEDIAN: float = 0.01
+
+
 def _residuals_and_jacobian(
     T: F64, obs: PoseObservations, stereo: NDArray[np.bool_], cam: RectifiedCamera
-) -> tuple[F64, F64]:
-    """Residuals ``e = obs - proj`` ``(n, 3)`` (third row 0 for mono), ``de/dxi`` ``(n, 3, 6)``."""
+) -> tuple[F64, F64, NDArray[np.bool_]]:
+    """Residuals ``e = obs - proj`` ``(n, 3)`` (third row 0 for mono), ``de/dxi`` ``(n, 3, 6)``
+    and ``front`` ``(n,)``: the point is in front of the camera. Rows of points not in front
+    are zero (in ``e`` and ``J``), so they add nothing to the normal equations; "in front"
+    here also asks for :data:`MIN_DEPTH_OF_MEDIAN` of the median depth."""
     Xc = obs.points_world @ T[:3, :3].T + T[:3, 3]
+    front = Xc[:, 2] > MIN_DEPTH_M
+    if front.any():
+        front &= Xc[:, 2] > MIN_DEPTH_OF_MEDIAN * float(np.median(Xc[front, 2]))
+    Xc = np.where(front[:, None], Xc, [0.0, 0.0, 1.0])
     x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
-    z = np.where(z > 1e-6, z, 1e-6)
     inv_z = 1.0 / z
     u = cam.fx * x * inv_z + cam.cx
     v = cam.fy * y * inv_z + cam.cy
@@ -104,7 +120,9 @@ def _residuals_and_jacobian(
     J[:, :, 3] = dP[:, :, 1] * z[:, None] - dP[:, :, 2] * y[:, None]
     J[:, :, 4] = -dP[:, :, 0] * z[:, None] + dP[:, :, 2] * x[:, None]
     J[:, :, 5] = dP[:, :, 0] * y[:, None] - dP[:, :, 1] * x[:, None]
-    return e, J
+    e[~front] = 0.0
+    J[~front] = 0.0
+    return e, J, front
 
 
 def edge_chi2(
@@ -112,8 +130,8 @@ def edge_chi2(
 ) -> tuple[F64, NDArray[np.bool_]]:
     """Weighted squared error ``(n,)`` of every match at a pose, and whether it is in front."""
     Xc = obs.points_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
-    front = Xc[:, 2] > 1e-6
-    inv_z = 1.0 / np.where(front, Xc[:, 2], 1e-6)
+    front = Xc[:, 2] > MIN_DEPTH_M
+    inv_z = 1.0 / np.where(front, Xc[:, 2], MIN_DEPTH_M)
     u = cam.fx * Xc[:, 0] * inv_z + cam.cx
     v = cam.fy * Xc[:, 1] * inv_z + cam.cy
     e2 = (obs.uv[:, 0] - u) ** 2 + (obs.uv[:, 1] - v) ** 2
@@ -160,7 +178,9 @@ def optimize_pose(
         st = stereo[idx]
         delta2 = th[idx]  # Huber delta^2 == threshold
         for _ in range(iterations):
-            e, J = _residuals_and_jacobian(T, sub, st, cam)
+            e, J, front = _residuals_and_jacobian(T, sub, st, cam)
+            if int(front.sum()) < MIN_EDGES:
+                break
             w = sub.inv_sigma2
             if robust:
                 c2 = (e * e).sum(axis=1) * w

@@ -7,6 +7,7 @@ import pytest
 
 from edge.slam.geometry import se3_exp, transform_points
 from edge.slam.optimizer import CHI2_MONO, CHI2_STEREO, PoseObservations, edge_chi2, optimize_pose
+from edge.transforms import invert_T
 from tests.edge.slam.synthetic import CAMERA as CAM
 
 
@@ -102,3 +103,23 @@ def test_too_few_matches_leave_the_pose_unchanged() -> None:
     T0 = se3_exp(np.array([0.01, 0, 0, 0, 0, 0]))
     res = optimize_pose(T0, PoseObservations(X, uv, ur, np.ones(5)), CAM)
     np.testing.assert_array_equal(res.T_cam_world, T0)
+
+
+@pytest.mark.parametrize("seed", [37, 135, 152])
+def test_point_behind_camera_does_not_wreck_a_perturbed_start(seed: int) -> None:
+    """One match in 200 whose point lies behind the camera, a 3 cm initial error: the pose is
+    still recovered and only that match is an outlier. (Its Jacobian at a clamped depth used
+    to dominate the normal equations: these seeds ended with 0-9 inliers, 2-38 cm off.)"""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform([-3, -2, 2], [3, 2, 10], (200, 3))
+    T_true = se3_exp(rng.normal(0, 0.05, 6))
+    uv, ur = _observe(T_true, X, rng, noise=0.5, stereo_every=[1, 3, 10**9][seed % 3])
+    X_cam = rng.uniform([-3, -2, -10], [3, 2, 0], 3) * [1, 1, 10 ** rng.uniform(-4, 0)]
+    T_wc = invert_T(T_true)
+    X[17] = T_wc[:3, :3] @ X_cam + T_wc[:3, 3]
+    d = rng.normal(0, 1, 3)
+    T0 = se3_exp(np.r_[0.03 * d / np.linalg.norm(d), rng.normal(0, 0.005, 3)]) @ T_true
+    res = optimize_pose(T0, PoseObservations(X, uv, ur, np.ones(200)), CAM)
+    assert not res.inlier[17]
+    assert res.inlier.sum() >= 190
+    assert np.linalg.norm(res.T_cam_world[:3, 3] - T_true[:3, 3]) < 3e-3
