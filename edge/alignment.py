@@ -59,18 +59,52 @@ def umeyama(src: NDArray[np.float64], dst: NDArray[np.float64], with_scale: bool
     y = np.asarray(dst, dtype=np.float64).reshape(-1, 3)
     if x.shape != y.shape or x.shape[0] == 0:
         raise MetricError(f"cannot align {x.shape[0]} onto {y.shape[0]} points")
-    mx, my = x.mean(axis=0), y.mean(axis=0)
-    xc, yc = x - mx, y - my
-    var_x = float(np.sum(xc * xc)) / x.shape[0]
-    var_y = float(np.sum(yc * yc)) / y.shape[0]
+    return umeyama_from_moments(Moments.of(x, y), with_scale)
+
+
+@dataclass(frozen=True)
+class Moments:
+    """First and second moments of ``n`` point pairs: all the Umeyama alignment needs.
+
+    ``mean_src``/``mean_dst`` ``(3,)``; ``var_src``/``var_dst`` the mean squared distance from
+    the mean; ``cov`` ``(3, 3)`` = mean of ``(dst - mean_dst)(src - mean_src)^T``. A running
+    tally of pose pairs keeps these instead of the poses (bounded memory).
+    """
+
+    n: int
+    mean_src: NDArray[np.float64]
+    mean_dst: NDArray[np.float64]
+    var_src: float
+    var_dst: float
+    cov: NDArray[np.float64]
+
+    @staticmethod
+    def of(x: NDArray[np.float64], y: NDArray[np.float64]) -> Moments:
+        """Moments of the pairs ``(x[i], y[i])``, ``(n, 3)`` each, ``n >= 1``."""
+        mx, my = x.mean(axis=0), y.mean(axis=0)
+        xc, yc = x - mx, y - my
+        n = x.shape[0]
+        return Moments(n, mx, my, float(np.sum(xc * xc)) / n, float(np.sum(yc * yc)) / n,
+                       yc.T @ xc / n)
+
+    def rmse(self, alignment: Alignment) -> float:
+        """RMS of ``|alignment(src) - dst|`` over the pairs, from the moments alone."""
+        R, s = alignment.R, alignment.scale
+        d = alignment.apply(self.mean_src[None, :])[0] - self.mean_dst
+        ms = s * s * self.var_src + self.var_dst - 2.0 * s * float(np.trace(R.T @ self.cov))
+        return float(np.sqrt(max(ms, 0.0) + float(d @ d)))
+
+
+def umeyama_from_moments(m: Moments, with_scale: bool) -> Alignment:
+    """:func:`umeyama` of the point pairs whose :class:`Moments` are ``m``."""
+    mx, my, var_x, var_y = m.mean_src, m.mean_dst, m.var_src, m.var_dst
     if with_scale and var_y <= STATIC_SPREAD_M**2:
         raise MetricError(
             "the ground truth does not move: Sim(3) scale is undefined (use se3)", "gt"
         )
     if with_scale and var_x <= STATIC_SPREAD_M**2:
         raise MetricError("the estimate does not move: Sim(3) scale is undefined")
-    cov = yc.T @ xc / x.shape[0]
-    U, D, Vt = np.linalg.svd(cov)
+    U, D, Vt = np.linalg.svd(m.cov)
     S = np.eye(3)
     if np.linalg.det(U) * np.linalg.det(Vt) < 0.0:
         S[2, 2] = -1.0
