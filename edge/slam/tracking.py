@@ -275,6 +275,7 @@ class Tracker:
         # two rounds suffice to seed the local-map search; the final optimisation (4 rounds)
         # re-tests every match and gives the labels
         res = self._optimize(frame, T_pred, rounds=2)
+        self._discard_outliers(frame)
         return res.n_inliers >= self.config.min_frame_inliers
 
     def _track_reference_keyframe(self, frame: Frame) -> bool:
@@ -292,7 +293,26 @@ class Tracker:
             return False
         frame.point_rows[m.query] = rows[m.train]
         res = self._optimize(frame, self.last_T_cam_world)
+        self._discard_outliers(frame)
         return res.n_inliers >= self.config.min_frame_inliers
+
+    @staticmethod
+    def _discard_outliers(frame: Frame) -> None:
+        """Drop the matches the first optimisation rejected (as ORB-SLAM2 does).
+
+        That optimisation starts from a prediction and its matches were searched in a wide
+        window, so a rejected match is often simply wrong (a look-alike next to the predicted
+        position). Its keypoint and its point both go back to the local-map search, which
+        runs at the refined pose in a narrow window: it usually finds the point's own keypoint,
+        and a point that really moved is matched again when it is within that window (then
+        labelled outlier by the final optimisation). ORB-SLAM2 also keeps the rejected points
+        out of that search; here they stay in, because the points of a moving object are the
+        outlier labels the trainer needs. (BENCHMARKS.md, "Label quality": background outliers
+        per frame down by a quarter on easy_*, object outliers about the same.)
+        """
+        bad = (frame.point_rows >= 0) & frame.outlier
+        frame.point_rows[bad] = -1
+        frame.outlier[bad] = False
 
     def _relocalize(self, frame: Frame) -> bool:
         rows = np.flatnonzero(self.map.points.alive[: self.map.points.size]).astype(np.int64)

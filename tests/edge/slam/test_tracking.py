@@ -49,14 +49,16 @@ def test_first_pose_is_the_world_origin_and_initialisation_is_logged() -> None:
 
 def test_a_moving_object_comes_out_as_outliers() -> None:
     """At the frame the object starts to move, every match on it is an outlier, every match on
-    the static scene an inlier, and the pose stays right."""
+    the static scene an inlier, and the pose stays right. (The object jumps about 6 px in that
+    frame: its points are matched again only within the local-map search's window at the
+    refined pose, a bit under half of them here; the wide motion-model matches are dropped.)"""
     scene = make_scene(seed=3, moving_fraction=0.05, moves_from=15, object_velocity=(0.05, 0, 0))
     _, _, out = _run(scene, 16, noise=0.02)
     r, f, pid, T = out[15]
     matched = f.point_rows >= 0
     on_object = np.zeros(len(f), bool)
     on_object[pid >= 0] = scene.moving[pid[pid >= 0]]
-    assert (matched & on_object).sum() > 0.5 * scene.moving.sum()
+    assert (matched & on_object).sum() > 0.3 * scene.moving.sum()
     assert f.outlier[matched & on_object].all()
     assert not f.outlier[matched & ~on_object].any()
     assert r.T_world_cam is not None
