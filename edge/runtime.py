@@ -324,6 +324,9 @@ class EdgeRuntime:
             "mapping": {
                 "keyframes": self.mapping.stats.keyframes,
                 "ba_runs": self.mapping.stats.ba_runs,
+                "ba_interrupted": self.mapping.stats.ba_interrupted,
+                "keyframes_culled": self.mapping.stats.keyframes_culled,
+                "keyframes_forgotten": self.mapping.stats.keyframes_forgotten,
                 "ba_ms_mean": float(np.mean(self.mapping.stats.ba_ms))
                 if self.mapping.stats.ba_ms else 0.0,
                 "points_created": self.mapping.stats.points_created,

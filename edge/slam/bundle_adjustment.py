@@ -10,6 +10,7 @@ a second pass runs without them. :mod:`edge.slam.ba_reference` solves the same
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,12 +48,14 @@ class BAProblem:
 @dataclass(frozen=True)
 class BAResult:
     """Refined ``poses`` and ``xyz``; ``inlier`` ``(o,)`` the observations kept; final ``cost``
-    (sum of chi2 of the inliers)."""
+    (sum of chi2 of the inliers); ``interrupted``: stopped early on request (the values are
+    the best reached until then)."""
 
     poses: F64
     xyz: F64
     inlier: NDArray[np.bool_]
     cost: float
+    interrupted: bool = False
 
 
 def observation_chi2(problem: BAProblem, poses: F64, xyz: F64, cam: RectifiedCamera) -> F64:
@@ -207,20 +210,29 @@ class _SchurSystem:
 
 
 def solve_schur(
-    problem: BAProblem, cam: RectifiedCamera, iterations: tuple[int, int] = (5, 10)
+    problem: BAProblem, cam: RectifiedCamera, iterations: tuple[int, int] = (5, 10), *,
+    should_stop: Callable[[], bool] | None = None,
 ) -> BAResult:
     """Local BA by Levenberg-Marquardt on the Schur complement (points eliminated), in numpy.
 
     The first pass uses a Huber kernel (``delta^2`` = the chi-square threshold of each edge);
     edges failing the chi-square test are then dropped and the second pass is plain least
     squares. Poses are updated by left perturbation, points additively.
+
+    ``should_stop`` is asked before every iteration (ORB-SLAM2 stops its local BA when a new
+    keyframe arrives): once it answers True no further step is taken, the second pass is
+    skipped, and the result holds the values reached so far (every accepted step lowered the
+    cost), with the observations labelled by the chi-square test there.
     """
     sysm = _SchurSystem(problem, cam)
     th = thresholds(problem)
     poses = problem.poses.copy()
     xyz = problem.xyz.copy()
     active = np.ones(problem.obs_pose.shape[0], bool)
+    stopped = False
     for rnd, iters in enumerate(iterations):
+        if stopped:
+            break
         robust = rnd == 0
         lam = 1e-3
         e, Jp, Jx, chi2 = sysm.evaluate(poses, xyz)
@@ -231,6 +243,9 @@ def solve_schur(
 
         cost = total(chi2)
         for _ in range(iters):
+            if should_stop is not None and should_stop():
+                stopped = True
+                break
             w = problem.inv_sigma2 * active
             if robust:
                 big = chi2 > th
@@ -257,4 +272,4 @@ def solve_schur(
         active = chi2 <= th
     _, _, _, chi2 = sysm.evaluate(poses, xyz)
     inl = chi2 <= th
-    return BAResult(poses, xyz, inl, float(chi2[inl].sum()))
+    return BAResult(poses, xyz, inl, float(chi2[inl].sum()), interrupted=stopped)

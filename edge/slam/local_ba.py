@@ -1,15 +1,18 @@
 """Local bundle adjustment over a keyframe's covisible window, against the shared map.
 
-``LocalBundleAdjuster(solver)(map, kf)``: gather (under the lock) the window — ``kf`` and its
-best covisible keyframes — the points they see, and the other keyframes seeing those points
-(held fixed); solve outside the lock; write back (under the lock) the poses and points that
-still exist, and erase the observations the solver rejected.
+``LocalBundleAdjuster(solver)(map, kf, should_stop)``: gather (under the lock) the window —
+``kf`` and its best covisible keyframes — the points they see, and the other keyframes
+seeing those points (held fixed); solve outside the lock; write back (under the lock) the
+poses and points that still exist, and erase the observations the solver rejected.
+``should_stop`` (optional) is passed to the solver, which ends early when it answers True
+(a new keyframe waits); what it reached until then is written back.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
@@ -20,7 +23,15 @@ from edge.types import RectifiedCamera
 
 log = logging.getLogger(__name__)
 
-Solver = Callable[[BAProblem, RectifiedCamera], BAResult]
+
+
+class Solver(Protocol):
+    """Solves a :class:`BAProblem`; stops early when ``should_stop()`` answers True."""
+
+    def __call__(
+        self, problem: BAProblem, cam: RectifiedCamera, *,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> BAResult: ...
 
 
 class LocalBundleAdjuster:
@@ -31,14 +42,16 @@ class LocalBundleAdjuster:
         self.max_fixed = max_fixed
         self.solver = solver
 
-    def __call__(self, slam_map: Map, kf: KeyFrame) -> None:
+    def __call__(
+        self, slam_map: Map, kf: KeyFrame, should_stop: Callable[[], bool] | None = None
+    ) -> None:
         with slam_map.lock:
             gathered = self._gather(slam_map, kf)
             map_id = slam_map.map_id
         if gathered is None:
             return
         problem, kfs, rows, uids = gathered
-        result = self.solver(problem, kf.camera)
+        result = self.solver(problem, kf.camera, should_stop=should_stop)
         with slam_map.lock:
             if slam_map.map_id != map_id:
                 return  # a new map was started meanwhile: rows index the old table
@@ -117,6 +130,6 @@ class LocalBundleAdjuster:
             if k.id in m.keyframes and m.points.alive[rows[j]]:
                 m.erase_observation(int(rows[j]), k)
                 n_erased += 1
-        log.debug("local BA: %d keyframes (%d fixed), %d points, %d observations, %d rejected",
+        log.debug("local BA: %d keyframes (%d fixed), %d points, %d observations, %d rejected%s",
                   len(kfs), int(problem.fixed.sum()), rows.shape[0], problem.obs_pose.shape[0],
-                  n_erased)
+                  n_erased, " (interrupted)" if result.interrupted else "")

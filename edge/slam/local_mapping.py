@@ -3,8 +3,10 @@
 For each keyframe (ORB-SLAM2's order): refresh the statistics of the points it sees and the
 covisibility graph; cull recently created points that tracking rarely finds; triangulate new
 points with the best covisible keyframes; when no other keyframe waits, run local bundle
-adjustment over the covisible window (computed outside the map lock, written back inside);
-finally forget the oldest keyframes beyond ``max_keyframes`` so memory stays bounded.
+adjustment over the covisible window (computed outside the map lock, written back inside;
+interrupted as soon as a new keyframe is queued) and cull the redundant covisible keyframes
+(:mod:`edge.slam.keyframe_culling`); last, and only as a last resort, forget the oldest
+keyframes beyond ``max_keyframes`` so memory stays bounded whatever the path.
 """
 
 from __future__ import annotations
@@ -16,11 +18,13 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from edge.slam.keyframe import KeyFrame
+from edge.slam.keyframe_culling import redundant_keyframes
 from edge.slam.map import Map
 from edge.slam.triangulation import triangulate_keyframes
 
@@ -39,6 +43,11 @@ class MappingConfig:
     min_found_ratio: float = 0.25
     local_ba: bool = True
     ba_window: int = 10
+    #: Remove redundant keyframes (ORB-SLAM2's keyframe culling).
+    cull_keyframes: bool = True
+    #: Stereo: only keypoints closer than this many baselines count in the culling test.
+    close_depth_baselines: float = 35.0
+    #: The cap: beyond it the oldest keyframes outside the local window are forgotten.
     max_keyframes: int = 200
 
 
@@ -50,11 +59,21 @@ class MappingStats:
     points_created: int = 0
     points_culled: int = 0
     ba_runs: int = 0
+    ba_interrupted: int = 0
+    keyframes_culled: int = 0
+    keyframes_forgotten: int = 0
     ba_ms: deque[float] = field(default_factory=lambda: deque(maxlen=1024))
     keyframe_ms: deque[float] = field(default_factory=lambda: deque(maxlen=1024))
 
 
-LocalBA = Callable[[Map, KeyFrame], None]
+
+
+class LocalBA(Protocol):
+    """Local bundle adjustment around ``kf``; returns early once ``should_stop()`` is True."""
+
+    def __call__(
+        self, slam_map: Map, kf: KeyFrame, should_stop: Callable[[], bool] | None = None
+    ) -> None: ...
 
 
 class LocalMapping:
@@ -73,6 +92,7 @@ class LocalMapping:
         self._queue: queue.Queue[KeyFrame | None] = queue.Queue(maxsize=config.queue_size)
         self._thread: threading.Thread | None = None
         self._busy = threading.Event()
+        self._ba_stopped = False
         self._recent: list[tuple[I64, I64]] = []
         self._recent_map_id = slam_map.map_id
         self.error: BaseException | None = None
@@ -137,14 +157,37 @@ class LocalMapping:
             self._triangulate(kf)
             m.update_covisibility(kf)
             self.stats.keyframes += 1
-        if self.config.local_ba and self.local_ba is not None and self._queue.empty():
-            tb = time.perf_counter()
-            self.local_ba(m, kf)
-            self.stats.ba_runs += 1
-            self.stats.ba_ms.append(1000 * (time.perf_counter() - tb))
+        if self._queue.empty():
+            if self.config.local_ba and self.local_ba is not None:
+                tb = time.perf_counter()
+                self._ba_stopped = False
+                self.local_ba(m, kf, self._new_keyframe_waits)
+                self.stats.ba_runs += 1
+                self.stats.ba_interrupted += int(self._ba_stopped)
+                self.stats.ba_ms.append(1000 * (time.perf_counter() - tb))
+            if self.config.cull_keyframes:
+                with m.lock:
+                    self._cull_keyframes(kf)
         with m.lock:
             self._forget_old_keyframes(kf)
         self.stats.keyframe_ms.append(1000 * (time.perf_counter() - t0))
+
+    def _new_keyframe_waits(self) -> bool:
+        """The local BA's stop request: a keyframe is queued (threaded mode only)."""
+        waits = not self._queue.empty()
+        self._ba_stopped |= waits
+        return waits
+
+    def _cull_keyframes(self, kf: KeyFrame) -> None:
+        m = self.map
+        if kf.id not in m.keyframes:
+            return
+        close_m = self.config.close_depth_baselines * kf.camera.baseline_m
+        for kf_id in redundant_keyframes(m, kf, mono=self.config.mono, close_depth_m=close_m):
+            m.erase_keyframe(kf_id)
+            self.stats.keyframes_culled += 1
+        if self.stats.keyframes_culled:
+            log.debug("keyframe culling: %d removed so far", self.stats.keyframes_culled)
 
     def _cull_points(self, kf: KeyFrame) -> None:
         m = self.map
@@ -203,3 +246,4 @@ class LocalMapping:
             if kf_id not in window:
                 m.erase_keyframe(kf_id)
                 excess -= 1
+                self.stats.keyframes_forgotten += 1

@@ -280,6 +280,8 @@ class Tracker:
 
     def _track_reference_keyframe(self, frame: Frame) -> bool:
         kf = self.ref_kf
+        if kf is not None and kf.id not in self.map.keyframes and self.map.keyframes:
+            kf = self.ref_kf = self.map.keyframes[max(self.map.keyframes)]  # it was culled
         if kf is None or self.last_T_cam_world is None:
             return False
         kps_kf = np.flatnonzero(kf.point_rows >= 0)

@@ -67,8 +67,8 @@ def test_local_ba_finishing_after_a_new_map_writes_nothing_back() -> None:
         m.add_observation(r, kf_b, k)
     m.update_covisibility(kf)
 
-    def solver_during_which_the_map_is_reset(problem, cam):  # type: ignore[no-untyped-def]
-        result = solve_schur(problem, cam)
+    def solver_during_which_the_map_is_reset(problem, cam, should_stop=None):  # type: ignore[no-untyped-def]
+        result = solve_schur(problem, cam, should_stop=should_stop)
         m.reset()
         return result
 
