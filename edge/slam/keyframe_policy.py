@@ -50,6 +50,19 @@ def need_new_keyframe(ctx: KeyframeContext) -> bool:
     or too few close points). If mapping is busy, a stereo keyframe still goes in while its
     queue holds fewer than 3.
     """
+    if not keyframe_wanted(ctx):
+        return False
+    if ctx.mapping_idle:
+        return True
+    return (not ctx.mono) and ctx.mapping_queue < 3
+
+
+def keyframe_wanted(ctx: KeyframeContext) -> bool:
+    """The rules of :func:`need_new_keyframe` without the final "is mapping ready" test.
+
+    When a keyframe is wanted but mapping is busy, tracking asks the local bundle adjustment
+    to stop (ORB-SLAM2's ``InterruptBA``), so that mapping takes the next one sooner.
+    """
     if ctx.frames_since_relocalisation < ctx.max_frames and ctx.n_keyframes > ctx.max_frames:
         return False
     need_close = (not ctx.mono) and ctx.n_tracked_close < 100 and ctx.n_untracked_close > 70
@@ -60,8 +73,4 @@ def need_new_keyframe(ctx: KeyframeContext) -> bool:
     c1b = ctx.frames_since_keyframe >= ctx.min_frames and ctx.mapping_idle
     c1c = (not ctx.mono) and (ctx.n_inliers < 0.25 * ctx.n_ref_tracked or need_close)
     c2 = (ctx.n_inliers < ref_ratio * ctx.n_ref_tracked or need_close) and ctx.n_inliers > 15
-    if not ((c1a or c1b or c1c) and c2):
-        return False
-    if ctx.mapping_idle:
-        return True
-    return (not ctx.mono) and ctx.mapping_queue < 3
+    return (c1a or c1b or c1c) and c2

@@ -93,6 +93,7 @@ class LocalMapping:
         self._thread: threading.Thread | None = None
         self._busy = threading.Event()
         self._ba_stopped = False
+        self._stop_ba = threading.Event()
         self._recent: list[tuple[I64, I64]] = []
         self._recent_map_id = slam_map.map_id
         self.error: BaseException | None = None
@@ -137,6 +138,11 @@ class LocalMapping:
     def queue_size(self) -> int:
         return self._queue.qsize()
 
+    def interrupt_ba(self) -> None:
+        """Stop the running local BA early (tracking wants a keyframe; ORB-SLAM2's
+        ``InterruptBA``). No effect when none runs."""
+        self._stop_ba.set()
+
     # -- the work ---------------------------------------------------------------------------------
     def process_keyframe(self, kf: KeyFrame) -> None:
         t0 = time.perf_counter()
@@ -161,6 +167,7 @@ class LocalMapping:
             if self.config.local_ba and self.local_ba is not None:
                 tb = time.perf_counter()
                 self._ba_stopped = False
+                self._stop_ba.clear()
                 self.local_ba(m, kf, self._new_keyframe_waits)
                 self.stats.ba_runs += 1
                 self.stats.ba_interrupted += int(self._ba_stopped)
@@ -173,8 +180,9 @@ class LocalMapping:
         self.stats.keyframe_ms.append(1000 * (time.perf_counter() - t0))
 
     def _new_keyframe_waits(self) -> bool:
-        """The local BA's stop request: a keyframe is queued (threaded mode only)."""
-        waits = not self._queue.empty()
+        """The local BA's stop request: a keyframe is queued (threaded mode only), or tracking
+        asked (:meth:`interrupt_ba`)."""
+        waits = not self._queue.empty() or self._stop_ba.is_set()
         self._ba_stopped |= waits
         return waits
 

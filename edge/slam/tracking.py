@@ -23,7 +23,7 @@ from edge.slam.frame import Frame
 from edge.slam.geometry import interpolate_pose, orthonormalize
 from edge.slam.keyframe import KeyFrame
 from edge.slam.keyframe_insertion import insert_keyframe, keyframe_context
-from edge.slam.keyframe_policy import need_new_keyframe
+from edge.slam.keyframe_policy import keyframe_wanted, need_new_keyframe
 from edge.slam.map import Map
 from edge.slam.matching import (
     TH_HIGH,
@@ -401,6 +401,8 @@ class Tracker:
             frames_since_relocalisation=frame.index - self.last_reloc_index,
         )
         if not need_new_keyframe(ctx):
+            if not ctx.mapping_idle and keyframe_wanted(ctx):
+                self.mapper.interrupt_ba()  # so that mapping can take the next one
             return False
         kf = insert_keyframe(frame, self.map, self.config)
         self.ref_kf = kf

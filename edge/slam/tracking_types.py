@@ -33,6 +33,9 @@ class KeyframeSink(Protocol):
 
     def queue_size(self) -> int: ...
 
+    def interrupt_ba(self) -> None:
+        """Ask a running local bundle adjustment to stop (a keyframe is wanted)."""
+
 
 class Initializer(Protocol):
     """Builds the first map from the incoming frames (stereo: one frame; mono: two views)."""

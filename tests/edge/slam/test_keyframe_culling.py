@@ -135,3 +135,65 @@ def test_a_queued_keyframe_interrupts_the_running_local_ba() -> None:
     assert time.monotonic() - t0 < 8.0
     assert seen[0] is True
     assert mapper.stats.ba_interrupted >= 1 and mapper.stats.keyframes == 2
+
+
+def test_tracking_interrupts_the_local_ba_when_it_wants_a_keyframe_mapping_cannot_take() -> None:
+    from edge.slam.stereo_init import StereoInitializer
+    from edge.slam.tracking import Tracker
+    from edge.slam.tracking_types import TrackingConfig
+    from tests.edge.slam.synthetic import trajectory
+
+    class BusyMapping:
+        """Takes the first keyframe, then always reports a full queue."""
+
+        def __init__(self, m: Map) -> None:
+            self.inner = LocalMapping(m, MappingConfig(local_ba=False), None)
+            self.interrupts = 0
+
+        def insert_keyframe(self, kf: KeyFrame) -> None:
+            self.inner.insert_keyframe(kf)
+
+        def is_idle(self) -> bool:
+            return False
+
+        def queue_size(self) -> int:
+            return 3
+
+        def interrupt_ba(self) -> None:
+            self.interrupts += 1
+
+    scene = make_scene(seed=55)
+    m = Map()
+    busy = BusyMapping(m)
+    tr = Tracker(m, StereoInitializer(300), busy, TrackingConfig())
+    wanted_at = None
+    for i, T in enumerate(trajectory(40, step=0.05)):
+        tr.track(make_frame(scene, i, T)[0])
+        if busy.interrupts and wanted_at is None:
+            wanted_at = i
+    assert len(m.keyframes) == 1 and wanted_at is not None and wanted_at >= 20
+
+
+def test_interrupt_request_stops_the_running_local_ba() -> None:
+    scene = make_scene(n_points=1500, seed=56)
+    m, kfs = _map_of(scene, [np.eye(4), se3_exp(np.array([0.1, 0, 0, 0, 0, 0]))])
+    started = threading.Event()
+    seen: list[bool] = []
+
+    def slow_ba(slam_map, kf, should_stop=None):  # type: ignore[no-untyped-def]
+        started.set()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 10.0:
+            if should_stop is not None and should_stop():
+                seen.append(True)
+                return
+            time.sleep(0.005)
+        seen.append(False)
+
+    mapper = LocalMapping(m, MappingConfig(cull_keyframes=False), slow_ba)
+    mapper.start()
+    mapper.insert_keyframe(kfs[1])
+    assert started.wait(5.0)
+    mapper.interrupt_ba()
+    mapper.stop()
+    assert seen == [True] and mapper.stats.ba_interrupted == 1

@@ -41,3 +41,14 @@ def test_nearly_lost_tracking_inserts_nothing() -> None:
 def test_no_keyframe_right_after_relocalisation_in_a_big_map() -> None:
     ctx = replace(BASE, n_inliers=100, frames_since_relocalisation=3, n_keyframes=50)
     assert not need_new_keyframe(ctx)
+
+
+def test_a_wanted_keyframe_refused_by_busy_mapping_is_still_wanted() -> None:
+    """What makes tracking interrupt the local BA: mono never inserts while mapping is busy,
+    stereo not once 3 keyframes wait, but the keyframe is wanted in both cases."""
+    from edge.slam.keyframe_policy import keyframe_wanted
+
+    weak = replace(BASE, n_inliers=200, frames_since_keyframe=25, mapping_idle=False)
+    for ctx in (replace(weak, mono=True, n_inliers=300), replace(weak, mapping_queue=3)):
+        assert keyframe_wanted(ctx) and not need_new_keyframe(ctx)
+    assert not keyframe_wanted(BASE)
