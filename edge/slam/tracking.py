@@ -15,6 +15,7 @@ returned only when tracking succeeded. When lost, every frame tries ``relocalize
 from __future__ import annotations
 
 import logging
+from collections import Counter
 
 import numpy as np
 from numpy.typing import NDArray
@@ -342,28 +343,20 @@ class Tracker:
     def _update_reference_keyframe(self, frame: Frame) -> None:
         """The reference keyframe becomes the one sharing most inliers with the frame.
 
-        Candidates are the current reference's local window and the newest keyframes (the
-        keyframes that can share points with the frame); counting is vectorised per keyframe.
+        Every keyframe observing one of the frame's inlier points is counted (ORB-SLAM2's
+        ``UpdateLocalKeyFrames``), not only those near the previous reference: after a
+        relocalisation in an older part of the map, the reference must be a keyframe of that
+        part, or the next frame's reference-keyframe tracking fails and tracking alternates
+        between lost and relocalised (seen on bench.long_path, monocular).
         """
         kfs = self.map.keyframes
-        cands: dict[int, KeyFrame] = {}
-        if self.ref_kf is not None and self.ref_kf.id in kfs:
-            for k in self.map.local_keyframes(self.ref_kf, self.config.local_keyframes):
-                cands[k.id] = k
-        for kf_id in sorted(kfs)[-5:]:
-            cands[kf_id] = kfs[kf_id]
-        if not cands:
-            return
-        mark = np.zeros(self.map.points.capacity, bool)
-        mark[frame.point_rows[frame.inliers()]] = True
-        best, best_n = None, -1
-        for k in cands.values():
-            r = k.point_rows
-            n = int(mark[r[r >= 0]].sum())
-            if n > best_n:
-                best, best_n = k, n
-        if best is not None and best_n > 0:
-            self.ref_kf = best
+        obs = self.map.points.observations
+        counts: Counter[int] = Counter()
+        for r in frame.point_rows[frame.inliers()].tolist():
+            counts.update(obs[r].keys())
+        best = max(((n, k) for k, n in counts.items() if k in kfs), default=None)
+        if best is not None:
+            self.ref_kf = kfs[best[1]]
 
     def _track_local_map(self, frame: Frame) -> bool:
         assert frame.T_cam_world is not None

@@ -79,3 +79,29 @@ def test_a_wrong_match_of_the_motion_model_search_is_replaced_by_the_right_one()
     found = f.point_rows[own] == rows
     assert found.mean() > 0.9
     assert not f.outlier[own[found]].any()
+
+
+def test_reference_keyframe_is_the_one_sharing_most_points_anywhere_in_the_map() -> None:
+    """After relocalising in an old part of the map, the reference keyframe comes from there,
+    even though it is neither near the previous reference nor among the newest keyframes."""
+    from edge.slam.keyframe import KeyFrame
+
+    old_place, new_place = make_scene(n_points=1500, seed=42), make_scene(n_points=1500, seed=43)
+    m = Map()
+    tr = Tracker(m, StereoInitializer(300), LocalMapping(m, MappingConfig(local_ba=False), None),
+                 TrackingConfig())
+    kfs = []
+    for i in range(8):  # keyframe 0 in the old place, 1..7 in the new one
+        f, _ = make_frame(old_place if i == 0 else new_place, 0, np.eye(4), seed=i)
+        f.T_cam_world = np.eye(4)
+        kf = KeyFrame.from_frame(m.new_keyframe_id(), f)
+        m.add_keyframe(kf)
+        ok = np.flatnonzero(np.isfinite(kf.depth_m) & (kf.depth_m > 0))
+        m.create_stereo_points(kf, ok)
+        kfs.append(kf)
+    tr.ref_kf = kfs[-1]
+    f, _ = make_frame(old_place, 0, np.eye(4), seed=0)  # the same keypoints as keyframe 0's
+    f.T_cam_world = np.eye(4)
+    f.point_rows[:] = kfs[0].point_rows
+    tr._update_reference_keyframe(f)
+    assert tr.ref_kf is kfs[0]
