@@ -66,8 +66,6 @@ class MappingStats:
     keyframe_ms: deque[float] = field(default_factory=lambda: deque(maxlen=1024))
 
 
-
-
 class LocalBA(Protocol):
     """Local bundle adjustment around ``kf``; returns early once ``should_stop()`` is True."""
 
@@ -168,7 +166,7 @@ class LocalMapping:
                 tb = time.perf_counter()
                 self._ba_stopped = False
                 self._stop_ba.clear()
-                self.local_ba(m, kf, self._new_keyframe_waits)
+                self.local_ba(m, kf, self._ba_should_stop)
                 self.stats.ba_runs += 1
                 self.stats.ba_interrupted += int(self._ba_stopped)
                 self.stats.ba_ms.append(1000 * (time.perf_counter() - tb))
@@ -179,7 +177,7 @@ class LocalMapping:
             self._forget_old_keyframes(kf)
         self.stats.keyframe_ms.append(1000 * (time.perf_counter() - t0))
 
-    def _new_keyframe_waits(self) -> bool:
+    def _ba_should_stop(self) -> bool:
         """The local BA's stop request: a keyframe is queued (threaded mode only), or tracking
         asked (:meth:`interrupt_ba`)."""
         waits = not self._queue.empty() or self._stop_ba.is_set()
@@ -191,11 +189,12 @@ class LocalMapping:
         if kf.id not in m.keyframes:
             return
         close_m = self.config.close_depth_baselines * kf.camera.baseline_m
-        for kf_id in redundant_keyframes(m, kf, mono=self.config.mono, close_depth_m=close_m):
+        gone = redundant_keyframes(m, kf, mono=self.config.mono, close_depth_m=close_m)
+        for kf_id in gone:
             m.erase_keyframe(kf_id)
-            self.stats.keyframes_culled += 1
-        if self.stats.keyframes_culled:
-            log.debug("keyframe culling: %d removed so far", self.stats.keyframes_culled)
+        self.stats.keyframes_culled += len(gone)
+        if gone:
+            log.debug("keyframe culling: removed %s (redundant)", gone)
 
     def _cull_points(self, kf: KeyFrame) -> None:
         m = self.map

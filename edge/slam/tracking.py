@@ -310,8 +310,8 @@ class Tracker:
         and a point that really moved is matched again when it is within that window (then
         labelled outlier by the final optimisation). ORB-SLAM2 also keeps the rejected points
         out of that search; here they stay in, because the points of a moving object are the
-        outlier labels the trainer needs. (BENCHMARKS.md, "Label quality": background outliers
-        per frame down by a quarter on easy_*, object outliers about the same.)
+        outlier labels the trainer needs. (BENCHMARKS.md, "Label quality": a quarter fewer
+        background outlier labels on easy_*; on the object 14% fewer in mono, more in stereo.)
         """
         bad = (frame.point_rows >= 0) & frame.outlier
         frame.point_rows[bad] = -1
