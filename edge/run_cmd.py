@@ -151,9 +151,9 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
     mp = s["mapping"]
     lines.append(f"  local mapping: {mp['keyframes']} keyframes, {mp['ba_runs']} local BAs "
                  f"({mp['ba_ms_mean']:.1f} ms each, {mp['ba_interrupted']} interrupted), "
-                 f"{mp['points_created']} points triangulated, {mp['points_culled']} culled; "
-                 f"keyframes: {mp['keyframes_culled']} culled as redundant, "
-                 f"{mp['keyframes_forgotten']} forgotten at the cap")
+                 f"{mp['points_created']} points triangulated, {mp['points_culled']} culled")
+    lines.append(f"  keyframes removed: {mp['keyframes_culled']} redundant, "
+                 f"{mp['keyframes_forgotten']} oldest at the cap")
     changes = s["state_changes"]
     lines.append(f"  state changes: {len(changes)}")
     for _, msg in changes[:20]:
