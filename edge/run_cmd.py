@@ -154,12 +154,12 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
                  f"{mp['points_created']} points triangulated, {mp['points_culled']} culled")
     lines.append(f"  keyframes removed: {mp['keyframes_culled']} redundant, "
                  f"{mp['keyframes_forgotten']} oldest at the cap")
-    changes = s["state_changes"]
-    lines.append(f"  state changes: {len(changes)}")
+    changes, n_changes = s["state_changes"], s["n_state_changes"]
+    lines.append(f"  state changes: {n_changes}")
     for _, msg in changes[:20]:
         lines.append(f"    {msg}")
-    if len(changes) > 20:
-        lines.append(f"    ... and {len(changes) - 20} more")
+    if n_changes > 20:
+        lines.append(f"    ... and {n_changes - 20} more")
     return "\n".join(lines)
 
 

@@ -321,6 +321,7 @@ class EdgeRuntime:
             "stage_ms": {k: v / max(st.frames, 1) for k, v in st.stage_sum_ms.items()},
             "stage_ms_median": {k: float(np.median(v)) for k, v in st.stage_recent_ms.items()},
             "state_changes": list(self.tracker.state_changes),
+            "n_state_changes": self.tracker.n_state_changes,
             "mapping": {
                 "keyframes": self.mapping.stats.keyframes,
                 "ba_runs": self.mapping.stats.ba_runs,

@@ -48,6 +48,10 @@ log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
+#: State changes kept for the run's summary; all are counted and logged. (A device running for
+#: days with intermittent losses must not grow this list without end.)
+MAX_STATE_CHANGES = 1000
+
 
 def _observations(frame: Frame, kps: NDArray[np.intp], slam_map: Map) -> PoseObservations:
     rows = frame.point_rows[kps]
@@ -78,7 +82,9 @@ class Tracker:
         self.last_reloc_index = -(10**9)
         self.lost_since: int | None = None
         self.last_T_cam_world: F64 | None = None
+        #: ``(frame index, message)`` of the first :data:`MAX_STATE_CHANGES` state changes.
         self.state_changes: list[tuple[int, str]] = []
+        self.n_state_changes = 0
         self._pending: list[Frame] = []
 
     # -- public ---------------------------------------------------------------------------
@@ -142,7 +148,9 @@ class Tracker:
             if event is not None or self.state is not before:
                 msg = event or f"{before.value} -> {self.state.value} at frame {frame.index}"
                 log.info("%s", msg)
-                self.state_changes.append((frame.index, msg))
+                self.n_state_changes += 1
+                if len(self.state_changes) < MAX_STATE_CHANGES:
+                    self.state_changes.append((frame.index, msg))
             n_match = int((frame.point_rows >= 0).sum())
             n_in = int(((frame.point_rows >= 0) & ~frame.outlier).sum())
             tracked = self.state is TrackingState.OK and frame.T_cam_world is not None

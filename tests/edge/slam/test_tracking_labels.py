@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from edge.features.types import Keypoints
 from edge.slam.frame import Frame
@@ -105,3 +106,26 @@ def test_reference_keyframe_is_the_one_sharing_most_points_anywhere_in_the_map()
     f.point_rows[:] = kfs[0].point_rows
     tr._update_reference_keyframe(f)
     assert tr.ref_kf is kfs[0]
+
+
+def test_state_changes_kept_for_the_summary_are_bounded_but_all_counted(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Repeated losses on a long-running device: the list stops growing, the count does not."""
+    from edge.slam import tracking
+    from tests.edge.slam.synthetic import trajectory
+
+    monkeypatch.setattr(tracking, "MAX_STATE_CHANGES", 3)
+    scene, other = make_scene(seed=44), make_scene(seed=45)
+    m = Map()
+    tr = Tracker(m, StereoInitializer(300), LocalMapping(m, MappingConfig(local_ba=False), None),
+                 TrackingConfig())
+    traj = trajectory(3)
+    for i, T in enumerate(traj):
+        tr.track(make_frame(scene, i, T)[0])
+    for k in range(3):  # lost on another view, relocalised on the real one: 2 changes each
+        tr.track(make_frame(other, 3 + 2 * k, traj[-1])[0])
+        tr.track(make_frame(scene, 4 + 2 * k, traj[-1])[0])
+    assert tr.n_state_changes == 1 + 2 * 3
+    assert len(tr.state_changes) == 3
+    assert "initialised" in tr.state_changes[0][1]
