@@ -146,14 +146,16 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
         lines.append(f"    mask stages: {parts} ms/frame (mean)")
     mp = s["mapping"]
     lines.append(f"  local mapping: {mp['keyframes']} keyframes, {mp['ba_runs']} local BAs "
-                 f"({mp['ba_ms_mean']:.1f} ms each), {mp['points_created']} points "
-                 f"triangulated, {mp['points_culled']} culled")
-    changes = s["state_changes"]
-    lines.append(f"  state changes: {len(changes)}")
+                 f"({mp['ba_ms_mean']:.1f} ms each, {mp['ba_interrupted']} interrupted), "
+                 f"{mp['points_created']} points triangulated, {mp['points_culled']} culled")
+    lines.append(f"  keyframes removed: {mp['keyframes_culled']} redundant, "
+                 f"{mp['keyframes_forgotten']} oldest at the cap")
+    changes, n_changes = s["state_changes"], s["n_state_changes"]
+    lines.append(f"  state changes: {n_changes}")
     for _, msg in changes[:20]:
         lines.append(f"    {msg}")
-    if len(changes) > 20:
-        lines.append(f"    ... and {len(changes) - 20} more")
+    if n_changes > 20:
+        lines.append(f"    ... and {n_changes - 20} more")
     return "\n".join(lines)
 
 

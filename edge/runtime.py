@@ -372,9 +372,13 @@ class EdgeRuntime:
             "stage_ms": {k: v / max(st.frames, 1) for k, v in st.stage_sum_ms.items()},
             "stage_ms_median": {k: float(np.median(v)) for k, v in st.stage_recent_ms.items()},
             "state_changes": list(self.tracker.state_changes),
+            "n_state_changes": self.tracker.n_state_changes,
             "mapping": {
                 "keyframes": self.mapping.stats.keyframes,
                 "ba_runs": self.mapping.stats.ba_runs,
+                "ba_interrupted": self.mapping.stats.ba_interrupted,
+                "keyframes_culled": self.mapping.stats.keyframes_culled,
+                "keyframes_forgotten": self.mapping.stats.keyframes_forgotten,
                 "ba_ms_mean": float(np.mean(self.mapping.stats.ba_ms))
                 if self.mapping.stats.ba_ms else 0.0,
                 "points_created": self.mapping.stats.points_created,
