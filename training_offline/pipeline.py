@@ -69,9 +69,9 @@ class TrainerConfig:
     runs: int = 5
     jobs: int = 0  # 0: the number of CPU cores
     min_runs: int | None = None  # None: a majority of the runs
-    motion_px_1280: float = 2.5
+    motion_px_1280: float = 1.5
     windows: WindowParams = field(default_factory=lambda: WindowParams(pool=5,
-                                                                        min_outliers_now=6))
+                                                                        min_outliers_now=4))
     refine: RefineParams = field(default_factory=RefineParams)
     propagate: PropagateParams = field(default_factory=PropagateParams)
     procedure: str = "superimpose"  # or "union"
@@ -220,7 +220,7 @@ def refine_step(hv: Harvest, dynamic: NDArray[np.int64], moving: NDArray[np.bool
         for k, ev in enumerate(events):
             progress("refine", name, k, len(events))
             refine_event(hv, imgs.__getitem__, ev, imgs.rate_hz, cfg.refine, moving)
-            for i, m in select_anchors(ev.masks).items():
+            for i, m in select_anchors(ev.masks, min_votes=2).items():
                 anchors[i] = anchors[i] | m if i in anchors else m
         progress("refine", name, len(events), len(events))
         # and across events: one object seldom changes size much within a recording

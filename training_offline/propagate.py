@@ -35,7 +35,7 @@ class PropagateParams:
     max_fit_growth: float = 1.03
 
 
-def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33
+def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33, min_votes: int = 3
                    ) -> dict[int, BoolMap]:
     """Keep the largest group of refined masks that agree with each other; drop the rest.
 
@@ -43,10 +43,12 @@ def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33
     little over a second; a partial mask at the motion onset, or one leaking into the
     background, does not) and their centroids are within 1.5 object sizes. The group is the
     one around the mask that agrees with most others (a consensus, so that half of the masks
-    may be wrong without pulling the choice their way).
+    may be wrong without pulling the choice their way); fewer than ``min_votes`` agreeing masks
+    are no object at all (a moving object is seen moving on several frames; a flow artefact at
+    an occlusion edge is not).
     """
-    if len(masks) <= 1:
-        return dict(masks)
+    if len(masks) < min_votes:
+        return {}
     keys = sorted(masks)
     area = np.array([float(masks[i].sum()) for i in keys])
     cen = np.stack([np.argwhere(masks[i]).mean(axis=0) for i in keys])
@@ -57,8 +59,8 @@ def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33
         dist <= 1.5 * np.minimum(size[:, None], size[None, :]))
     votes = agree.sum(axis=1)
     best = int(np.argmax(votes))
-    if votes[best] < 2 and len(keys) > 2:
-        return {}  # nothing agrees with anything: no object, only noise
+    if votes[best] < min_votes:
+        return {}  # too few masks agree: no object, only noise
     return {keys[j]: masks[keys[j]] for j in np.flatnonzero(agree[best])}
 
 

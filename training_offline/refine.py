@@ -40,7 +40,7 @@ class RefineParams:
     gap: int = 3
     margin: float = 0.3
     motion_px_1280: float = 1.5
-    min_core_px_1280: int = 150
+    min_core_px_1280: int = 400
     max_core_fraction: float = 0.6
     grabcut_iters: int = 4
     max_frames_per_event: int = 9
