@@ -146,12 +146,49 @@ def network_metrics(predict: Callable[[U8], NDArray[np.float32]], rec: Path, thr
             "frames_with_object": len(ious)}
 
 
+def _f(v: Any, pct: bool = False) -> str:
+    if v is None:
+        return "—"
+    return f"{100 * v:.2f} %" if pct else f"{v:.3f}"
+
+
+def report(manifest: dict[str, Any]) -> str:
+    """Markdown tables of a manifest's measured figures (for BENCHMARKS.md)."""
+    m = manifest.get("metrics", {})
+    out = ["| training recording | frames fired (hit the object / before it moves) | "
+           "box IoU | refined IoU (frames) | propagated IoU all / before / after moving |",
+           "|---|---|---|---|---|"]
+    for name, s in m.get("steps", {}).items():
+        w, p = s["windows"], s["propagated_iou"]
+        out.append(f"| {name} | {w['frames_fired']} ({w['frames_hit']} / "
+                   f"{w['frames_fired_before_motion']}) | {_f(s['box_iou'])} | "
+                   f"{_f(s['refined_iou'])} ({s['refined_frames']}) | {_f(p['all'])} / "
+                   f"{_f(p['before_motion'])} / {_f(p['after_motion'])} |")
+    out += ["", "| unseen recording | IoU fp32 | IoU int8 | false-positive area fp32 | int8 |",
+            "|---|---|---|---|---|"]
+    for name, e in m.get("evaluation", {}).items():
+        out.append(f"| {name} | {_f(e.get('iou_fp32'))} | {_f(e.get('iou_int8'))} | "
+                   f"{_f(e.get('fp_area_fp32'), True)} | {_f(e.get('fp_area_int8'), True)} |")
+    lat = manifest.get("latency_ms", {})
+    tr = manifest.get("training", {})
+    out += ["", f"Latency (one inference, 1 thread, {lat.get('machine')}): fp32 "
+            f"{lat.get('fp32')} ms, int8 {lat.get('int8')} ms. Training time: "
+            f"{tr.get('seconds')} s; model {manifest.get('model_id')}."]
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.trainer_eval",
                                  description="The trainer's per-step figures against GT.")
-    ap.add_argument("--work", type=Path, required=True)
-    ap.add_argument("recordings", nargs="+", type=Path)
+    ap.add_argument("--work", type=Path)
+    ap.add_argument("--manifest", type=Path, help="print the manifest's figures as markdown")
+    ap.add_argument("recordings", nargs="*", type=Path)
     args = ap.parse_args(argv)
+    if args.manifest is not None:
+        print(report(json.loads(args.manifest.read_text())))
+        return 0
+    if args.work is None:
+        ap.error("--work is needed with recordings")
     from training_offline.pipeline import unique_names
 
     for rec, name in zip(args.recordings, unique_names(args.recordings), strict=True):

@@ -39,7 +39,7 @@ from training_offline.harvest import (
     run_slam,
 )
 from training_offline.motion import label_motion
-from training_offline.propagate import PropagateParams, propagate, select_anchors
+from training_offline.propagate import PropagateParams, propagate_vote, select_anchors
 from training_offline.refine import Event, RefineParams, group_events, refine_event
 from training_offline.windows import WindowParams, score_windows
 from training_offline.workdir import (
@@ -252,20 +252,21 @@ def propagate_step(hv: Harvest, anchors: dict[int, BoolMap], ref_key: str, rec: 
     out = step.start()
     n = len(hv)
     count = [0]
+    total = 2 * n * min(5, len(anchors))
 
     def tick() -> None:
         count[0] += 1
         if count[0] % 10 == 0:
-            progress("propagate", name, count[0], 2 * n)
+            progress("propagate", name, count[0], total)
 
     with _images(rec) as imgs:
-        masks = propagate(anchors, imgs.__getitem__, n, cfg.propagate, tick)
+        masks = propagate_vote(anchors, imgs.__getitem__, n, cfg.propagate, on_step=tick)
         picks = np.linspace(0, n - 1, min(n, 24)).round().astype(int)
         tiles = [masks_io.overlay(imgs[int(i)], masks.get(int(i)), [], f"{name} #{i}")
                  for i in picks]
     masks_io.save_masks(f, masks, (hv.height, hv.width))
     masks_io.write_png(out / "contact_sheet.png", masks_io.contact_sheet(tiles))
-    progress("propagate", name, 2 * n, 2 * n)
+    progress("propagate", name, total, total)
     step.finish({"frames": n, "masked_frames": len(masks)})
     return masks, step.key
 

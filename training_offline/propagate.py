@@ -6,7 +6,9 @@ around the warped mask, so errors do not accumulate as drift. A carried mask sto
 gets no label rather than a wrong one — where confidence drops: its area jumps by more than
 ``max_area_change`` in one step, or it shrinks below the minimum. Every frame takes the mask
 carried from the nearest anchor (refined frame) in time; the still object before it moves is
-masked too, so the network learns the object, not its motion.
+masked too, so the network learns the object, not its motion. :func:`propagate_vote` (what the
+trainer uses) carries up to five anchors spread over time each on its own and gives every frame
+the pixel-wise majority, so that one long carry's drift is outvoted.
 """
 
 from __future__ import annotations
@@ -138,3 +140,29 @@ def propagate(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
             if on_step is not None:
                 on_step()
     return {i: m for i, (_, m) in sorted(best.items())}
+
+
+def propagate_vote(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
+                   p: PropagateParams, sources: int = 5,
+                   on_step: Callable[[], None] | None = None) -> dict[int, BoolMap]:
+    """Carry each of up to ``sources`` anchors (spread over time) alone to every frame it
+    reaches, then give each frame the pixel-wise majority of the masks that reached it: the
+    drift of one long carry is outvoted by the others. Anchor frames keep their refined mask."""
+    if not anchors:
+        return {}
+    keys = sorted(anchors)
+    pick = [keys[round(float(t))] for t in np.linspace(0, len(keys) - 1, min(sources, len(keys)))]
+    pick = sorted(set(pick))
+    votes: dict[int, NDArray[np.int32]] = {}
+    count: dict[int, int] = {}
+    for a in pick:
+        carried = propagate({a: anchors[a]}, images, n, p, on_step)
+        for i, m in carried.items():
+            if i not in votes:
+                votes[i] = np.zeros(m.shape, np.int32)
+                count[i] = 0
+            votes[i] += m
+            count[i] += 1
+    out = {i: votes[i] * 2 > count[i] for i in votes}
+    out.update(anchors)
+    return {i: m for i, m in sorted(out.items()) if m.any()}

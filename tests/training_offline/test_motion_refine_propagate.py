@@ -8,7 +8,12 @@ import pytest
 from tests.training_offline.synthetic import H, K, W, moving_square_video
 from training_offline.harvest import Harvest
 from training_offline.motion import PairGeometry, dense_motion, point_motion
-from training_offline.propagate import PropagateParams, propagate, select_anchors
+from training_offline.propagate import (
+    PropagateParams,
+    propagate,
+    propagate_vote,
+    select_anchors,
+)
 from training_offline.refine import (
     Event,
     RefineParams,
@@ -100,6 +105,10 @@ def test_refine_segments_the_moving_object_and_propagation_reaches_every_frame()
     # the still square before the onset is masked too
     assert min(ious[:12]) > 0.7, ious
     assert np.mean(ious) > 0.8, ious
+    voted = propagate_vote(anchors, frames.__getitem__, len(frames), PropagateParams(),
+                           sources=3)
+    assert len(voted) == len(frames)
+    assert np.mean([_iou(voted[i], masks[i]) for i in range(len(frames))]) > 0.8
 
 
 def test_refine_finds_nothing_where_nothing_moves() -> None:
