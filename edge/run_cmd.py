@@ -152,13 +152,43 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
     lines.append(f"  local mapping: {mp['keyframes']} keyframes, {mp['ba_runs']} local BAs "
                  f"({mp['ba_ms_mean']:.1f} ms each), {mp['points_created']} points "
                  f"triangulated, {mp['points_culled']} culled")
-    changes = s["state_changes"]
-    lines.append(f"  state changes: {len(changes)}")
-    for _, msg in changes[:20]:
-        lines.append(f"    {msg}")
-    if len(changes) > 20:
-        lines.append(f"    ... and {len(changes) - 20} more")
+    lines.extend(_blind_lines(s))
+    lines.extend(_state_change_lines(s))
     return "\n".join(lines)
+
+
+#: State changes listed one per line in the summary (all are counted).
+SUMMARY_CHANGES = 8
+
+
+def _counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+
+
+def _blind_lines(s: dict[str, Any]) -> list[str]:
+    """``no image information: 40 frames (black 40): black 1100-1139``, or nothing."""
+    counts: dict[str, int] = s.get("blind_frames", {})
+    total = sum(counts.values())
+    if not total:
+        return []
+    runs = s.get("blind_runs", [])
+    shown = ", ".join(f"{k} {a}" if a == b else f"{k} {a}-{b}" for k, a, b in runs[:6])
+    more = f", ... ({len(runs) - 6} more runs)" if len(runs) > 6 else ""
+    return [f"  no image information (not tracked): {total} frames ({_counts(counts)}): "
+            f"frames {shown}{more}"]
+
+
+def _state_change_lines(s: dict[str, Any]) -> list[str]:
+    """The state changes: how many of each kind, then the first few."""
+    changes = s["state_changes"]
+    counts: dict[str, int] = s.get("state_change_counts") or {"": len(changes)}
+    total = sum(counts.values())
+    kinds = _counts(counts) if "" not in counts else ""
+    lines = [f"  state changes: {total}" + (f" ({kinds})" if kinds else "")]
+    lines.extend(f"    {msg}" for _, msg in changes[:SUMMARY_CHANGES])
+    if total > SUMMARY_CHANGES:
+        lines.append(f"    ... and {total - SUMMARY_CHANGES} more")
+    return lines
 
 
 def _write_pose(traj: TumWriter | None, r: FrameResult) -> None:

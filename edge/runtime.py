@@ -1,10 +1,12 @@
 """``EdgeRuntime.process(frame) -> FrameResult``: the path of one frame, step by step.
 
-rectify -> mask (left image) -> extract ORB left/right in two threads, dropping keypoints on
-dynamic pixels -> stereo match -> track (pose, inlier/outlier labels; maybe a keyframe, which the
-local-mapping thread takes over) -> publish -> outlier log. Each step is timed; ``summary``
-gives the milliseconds per stage. The runtime owns the SLAM (map, tracker, mapping thread)
-and the feature front end; sources, mask providers, publishers and writers come from outside.
+check the image (a black, saturated or frozen frame skips the front end and is not tracked,
+see :mod:`edge.image_check`) -> rectify -> mask (left image) -> extract ORB left/right in two
+threads, dropping keypoints on dynamic pixels -> stereo match -> track (pose, inlier/outlier
+labels; maybe a keyframe, which the local-mapping thread takes over) -> publish -> outlier
+log. Each step is timed; ``summary`` gives the milliseconds per stage. The runtime owns the
+SLAM (map, tracker, mapping thread) and the feature front end; sources, mask providers,
+publishers and writers come from outside.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from numpy.typing import NDArray
 from edge.calib.rectify import Rectifier
 from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbConfig
+from edge.features.types import Keypoints
+from edge.image_check import BLIND_KINDS, BlindKind, ImageCheck
 from edge.mask.base import MaskProvider
 from edge.publish.base import NullPublisher, Publisher
 from edge.record.outlier_log import OutlierLogWriter
@@ -74,6 +78,9 @@ class FrameResult:
     new_keyframe: bool
     timings_ms: dict[str, float]
     event: str | None = None
+    #: Why the image carried no information (black, saturated, frozen); such a frame is not
+    #: tracked and has no keypoints.
+    blind: BlindKind | None = None
     #: Monocular: earlier frames that were localised only once the first map existed, oldest
     #: first; a trajectory writer emits them before this frame.
     recovered: tuple[FrameResult, ...] = ()
@@ -93,6 +100,11 @@ class _Front:
     mask: BoolMask | None
     frame: Frame
     ms: dict[str, float]
+    blind: BlindKind | None = None
+
+
+#: Runs of information-free frames kept for the summary (all are counted).
+_MAX_BLIND_RUNS = 100
 
 
 @dataclass
@@ -100,13 +112,28 @@ class RuntimeStats:
     frames: int = 0
     tracked: int = 0
     stage_sum_ms: dict[str, float] = field(default_factory=lambda: defaultdict(float))
+    #: Frames that went through each stage (information-free frames skip the front end).
+    stage_n: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     stage_recent_ms: dict[str, deque[float]] = field(
         default_factory=lambda: defaultdict(lambda: deque(maxlen=_RECENT_TIMES)))
+    blind: dict[str, int] = field(default_factory=lambda: dict.fromkeys(BLIND_KINDS, 0))
+    #: ``[kind, first frame index, last frame index]`` of consecutive blind frames of one kind.
+    blind_runs: list[list[Any]] = field(default_factory=list)
 
     def add(self, ms: dict[str, float]) -> None:
         for k, v in ms.items():
             self.stage_sum_ms[k] += v
+            self.stage_n[k] += 1
             self.stage_recent_ms[k].append(v)
+
+    def add_blind(self, kind: BlindKind, index: int) -> None:
+        """Count an information-free frame, extending the current run when it continues it."""
+        self.blind[kind] += 1
+        last = self.blind_runs[-1] if self.blind_runs else None
+        if last is not None and last[0] == kind and last[2] == index - 1:
+            last[2] = index
+        elif len(self.blind_runs) < _MAX_BLIND_RUNS:
+            self.blind_runs.append([kind, index, index])
 
 
 class EdgeRuntime:
@@ -130,6 +157,7 @@ class EdgeRuntime:
         self.outlier_log = outlier_log
         self._held: list[Frame] = []
         self.mask_sink = mask_sink
+        self.image_check = ImageCheck(stereo=not config.mono)
         self.frontend = StereoFrontend(
             self.camera, OrbConfig(n_features=config.n_features), parallel=not config.mono
         )
@@ -186,9 +214,14 @@ class EdgeRuntime:
                 yield self._back(front)
 
     def _front(self, frame: StereoFrame) -> _Front:
-        """rectify -> mask -> extract (+ drop dynamic keypoints) -> stereo match."""
+        """check -> rectify -> mask -> extract (+ drop dynamic keypoints) -> stereo match."""
         ms: dict[str, float] = {}
         t = time.perf_counter()
+        blind = self.image_check.check(frame)
+        t = self._lap(ms, "check", t)
+        if blind is not None:
+            empty = Frame.from_mono(frame.index, frame.t_ns, Keypoints.empty(), self.camera)
+            return _Front(frame.index, frame.t_ns, frame.left.shape[:2], None, empty, ms, blind)
         rect = self.rectifier.rectify(frame)
         t = self._lap(ms, "rectify", t)
         mask = self.masks.mask_for(rect)
@@ -211,7 +244,9 @@ class EdgeRuntime:
         ms = front.ms
         slam_frame, mask = front.frame, front.mask
         t = time.perf_counter()
-        res = self.tracker.track(slam_frame)
+        res = self.tracker.track(slam_frame, blind=front.blind)
+        if front.blind is not None:
+            self.stats.add_blind(front.blind, front.index)
         t = self._lap(ms, "track", t)
         self._publish(front.t_ns, res.state, res.map_id, res.T_world_cam, mask)
         if self.mask_sink is not None:
@@ -229,7 +264,7 @@ class EdgeRuntime:
             index=front.index, t_ns=front.t_ns, state=res.state, T_world_cam=res.T_world_cam,
             map_id=res.map_id, n_keypoints=len(slam_frame), n_matches=res.n_matches,
             n_inliers=res.n_inliers, new_keyframe=res.new_keyframe, timings_ms=ms,
-            event=res.event, recovered=recovered,
+            event=res.event, blind=front.blind, recovered=recovered,
         )
 
     @staticmethod
@@ -318,9 +353,12 @@ class EdgeRuntime:
             "keyframes": n_kf,
             "map_points": n_pts,
             "map_id": self.map.map_id,
-            "stage_ms": {k: v / max(st.frames, 1) for k, v in st.stage_sum_ms.items()},
+            "stage_ms": {k: v / max(st.stage_n[k], 1) for k, v in st.stage_sum_ms.items()},
             "stage_ms_median": {k: float(np.median(v)) for k, v in st.stage_recent_ms.items()},
             "state_changes": list(self.tracker.state_changes),
+            "state_change_counts": dict(self.tracker.change_counts),
+            "blind_frames": dict(st.blind),
+            "blind_runs": [tuple(r) for r in st.blind_runs],
             "mapping": {
                 "keyframes": self.mapping.stats.keyframes,
                 "ba_runs": self.mapping.stats.ba_runs,

@@ -9,12 +9,16 @@ reference keyframe's points by descriptor (``track_reference_keyframe``); then s
 local map by projection and optimise the pose over every match (``track_local_map``). The last
 optimisation labels every match inlier or outlier; those labels stay on the frame. A pose is
 returned only when tracking succeeded. When lost, every frame tries ``relocalize``; after
-``new_map_after_lost`` frames without success a new map is started (logged).
+``new_map_after_lost`` frames without success a new map is started (logged), from that same
+frame when it can. After a relocalisation the motion model restarts from the relocalised pose
+and the reference keyframe is the one sharing most points with the frame, wherever in the map
+it is. Frames whose image carries no information (``blind``) are not tracked.
 """
 
 from __future__ import annotations
 
 import logging
+from collections import Counter
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +48,9 @@ from edge.slam.tracking_types import (
 from edge.transforms import invert_T
 
 log = logging.getLogger(__name__)
+
+#: State changes kept with their message (all are counted in ``Tracker.change_counts``).
+MAX_LISTED_CHANGES = 200
 
 F64 = NDArray[np.float64]
 
@@ -76,31 +83,41 @@ class Tracker:
         self.last_kf_index = -(10**9)
         self.last_reloc_index = -(10**9)
         self.lost_since: int | None = None
+        #: Frames with an image seen since tracking was lost (blind frames do not count).
+        self.lost_frames = 0
         self.last_T_cam_world: F64 | None = None
+        #: ``(frame index, message)`` of the first :data:`MAX_LISTED_CHANGES` state changes.
         self.state_changes: list[tuple[int, str]] = []
+        #: Every state change by kind: initialised, lost, relocalised, new map.
+        self.change_counts: Counter[str] = Counter()
         self._pending: list[Frame] = []
 
     # -- public ---------------------------------------------------------------------------
-    def track(self, frame: Frame) -> TrackResult:
-        """Track one frame: set its pose, matches and inlier/outlier flags; maybe a keyframe."""
+    def track(self, frame: Frame, *, blind: str | None = None) -> TrackResult:
+        """Track one frame: set its pose, matches and inlier/outlier flags; maybe a keyframe.
+
+        ``blind`` names why the frame's image carries no information (``"black"``,
+        ``"saturated"``, ``"frozen"``; see :mod:`edge.image_check`); such a frame is not
+        tracked, initialised from or relocalised with, gets no pose, and does not count
+        towards ``new_map_after_lost``. A black or saturated frame while tracking is a loss
+        (the camera sees nothing); a frozen one (the same bytes as the previous frame) leaves
+        the state as it is and the next frame is tracked from the last real one.
+        """
         event: str | None = None
+        kind: str | None = None
         new_kf = False
         recovered: tuple[Frame, ...] = ()
         with self.map.lock:
             before = self.state
-            if self.state is TrackingState.INITIALIZING:
-                kf = self.initializer.try_initialize(frame, self.map)
-                if kf is not None:
-                    self._after_initialization(kf, frame)
-                    recovered = self._localize_pending(kf)
-                    event = (
-                        f"map {self.map.map_id} initialised at frame {frame.index} with "
-                        f"{self.map.points.n_alive} points"
-                        + (f"; {len(recovered)} earlier frames localised" if recovered else "")
-                    )
-                    self.state = TrackingState.OK
-                elif self.config.mono:
-                    self._pending = [*self._pending, frame][-self.config.pending_frames:]
+            if blind is not None:
+                frame.point_rows[:] = -1
+                frame.T_cam_world = None
+                if self.state is TrackingState.OK and blind != "frozen":
+                    event, kind = f"tracking lost at frame {frame.index}: image {blind}", "lost"
+                    self._mark_lost(frame)
+            elif self.state is TrackingState.INITIALIZING:
+                event, recovered = self._initialize(frame)
+                kind = "initialised" if event is not None else None
             else:
                 ok = False
                 if self.state is TrackingState.OK:
@@ -109,39 +126,44 @@ class Tracker:
                         ok = self._track_reference_keyframe(frame)
                 else:
                     ok = self._relocalize(frame)
-                    if ok:
-                        event = f"relocalised at frame {frame.index}"
                 if ok:
                     ok = self._track_local_map(frame)
                 if ok:
-                    if self.state is TrackingState.LOST and event is None:
-                        event = f"relocalised at frame {frame.index}"
+                    if self.state is TrackingState.LOST:
+                        event, kind = f"relocalised at frame {frame.index}", "relocalised"
                     self.state = TrackingState.OK
                     self.lost_since = None
                     new_kf = self._maybe_insert_keyframe(frame)
                 else:
                     frame.T_cam_world = None
                     if self.state is TrackingState.OK:
-                        event = f"tracking lost at frame {frame.index}"
-                        self.lost_since = frame.index
-                        self.velocity = None
-                    self.state = TrackingState.LOST
-                    event = self._maybe_new_map(frame) or event
-            pts = self.map.points
-            frame.point_uids = np.where(
-                frame.point_rows >= 0, pts.uid[np.maximum(frame.point_rows, 0)], -1
-            )
-            if frame.T_cam_world is not None:
-                if self.last_frame is not None and self.last_frame.T_cam_world is not None:
-                    self.velocity = orthonormalize(
-                        frame.T_cam_world @ invert_T(self.last_frame.T_cam_world)
-                    )
-                self.last_T_cam_world = frame.T_cam_world
-            self.last_frame = frame
+                        event, kind = f"tracking lost at frame {frame.index}", "lost"
+                        self._mark_lost(frame)
+                    self.lost_frames += 1
+                    new_map = self._maybe_new_map(frame)
+                    if new_map is not None:
+                        # a stereo frame can start the new map itself: one announcement
+                        init, recovered = self._initialize(frame)
+                        event = new_map + (f"; {init}" if init is not None else "")
+                        kind = "new map"
+            if blind is None:
+                pts = self.map.points
+                frame.point_uids = np.where(
+                    frame.point_rows >= 0, pts.uid[np.maximum(frame.point_rows, 0)], -1
+                )
+                if frame.T_cam_world is not None:
+                    if self.last_frame is not None and self.last_frame.T_cam_world is not None:
+                        self.velocity = orthonormalize(
+                            frame.T_cam_world @ invert_T(self.last_frame.T_cam_world)
+                        )
+                    self.last_T_cam_world = frame.T_cam_world
+                self.last_frame = frame
             if event is not None or self.state is not before:
                 msg = event or f"{before.value} -> {self.state.value} at frame {frame.index}"
                 log.info("%s", msg)
-                self.state_changes.append((frame.index, msg))
+                self.change_counts[kind or "other"] += 1
+                if len(self.state_changes) < MAX_LISTED_CHANGES:
+                    self.state_changes.append((frame.index, msg))
             n_match = int((frame.point_rows >= 0).sum())
             n_in = int(((frame.point_rows >= 0) & ~frame.outlier).sum())
             tracked = self.state is TrackingState.OK and frame.T_cam_world is not None
@@ -157,7 +179,30 @@ class Tracker:
                 recovered=recovered,
             )
 
+    def _mark_lost(self, frame: Frame) -> None:
+        """Tracking was lost at ``frame``: the motion is unknown from here on."""
+        self.state = TrackingState.LOST
+        self.lost_since = frame.index
+        self.lost_frames = 0
+        self.velocity = None
+
     # -- initialisation and new maps --------------------------------------------------------
+    def _initialize(self, frame: Frame) -> tuple[str | None, tuple[Frame, ...]]:
+        """Try to start the map with ``frame``; the announcement and any frames localised late."""
+        kf = self.initializer.try_initialize(frame, self.map)
+        if kf is None:
+            if self.config.mono:
+                self._pending = [*self._pending, frame][-self.config.pending_frames:]
+            return None, ()
+        self._after_initialization(kf, frame)
+        recovered = self._localize_pending(kf)
+        self.state = TrackingState.OK
+        return (
+            f"map {self.map.map_id} initialised at frame {frame.index} with "
+            f"{self.map.points.n_alive} points"
+            + (f"; {len(recovered)} earlier frames localised" if recovered else "")
+        ), recovered
+
     def _after_initialization(self, kf: KeyFrame, frame: Frame) -> None:
         frame.T_cam_world = kf.T_cam_world.copy()
         frame.point_rows = kf.point_rows.copy() if len(kf) == len(frame) else frame.point_rows
@@ -202,9 +247,7 @@ class Tracker:
         return tuple(out)
 
     def _maybe_new_map(self, frame: Frame) -> str | None:
-        if self.lost_since is None:
-            return None
-        if frame.index - self.lost_since < self.config.new_map_after_lost:
+        if self.lost_since is None or self.lost_frames < self.config.new_map_after_lost:
             return None
         old = self.map.map_id
         self.map.reset()
@@ -314,34 +357,32 @@ class Tracker:
             frame.outlier[:] = False
             return False
         self.last_reloc_index = frame.index
-        self.velocity = None
+        # the motion model restarts from the relocalised pose: no motion known yet, so the
+        # next frame is predicted where this one is (and falls back to the reference keyframe)
+        self.velocity = np.eye(4)
         return True
 
     def _update_reference_keyframe(self, frame: Frame) -> None:
-        """The reference keyframe becomes the one sharing most inliers with the frame.
+        """The reference keyframe becomes the keyframe sharing most inlier points with the frame.
 
-        Candidates are the current reference's local window and the newest keyframes (the
-        keyframes that can share points with the frame); counting is vectorised per keyframe.
+        Counted over the observations of every inlier point (ORB-SLAM2's rule), so after a
+        relocalisation, whose matches come from anywhere in the map, the reference moves to
+        the place the frame actually sees rather than staying where tracking was lost. The
+        reference is kept when no keyframe shares a point (nothing better is known). A tie goes
+        to the newest keyframe.
         """
+        obs = self.map.points.observations
         kfs = self.map.keyframes
-        cands: dict[int, KeyFrame] = {}
-        if self.ref_kf is not None and self.ref_kf.id in kfs:
-            for k in self.map.local_keyframes(self.ref_kf, self.config.local_keyframes):
-                cands[k.id] = k
-        for kf_id in sorted(kfs)[-5:]:
-            cands[kf_id] = kfs[kf_id]
-        if not cands:
+        ids = [k for r in frame.point_rows[frame.inliers()].tolist() for k in obs[r]]
+        if not ids:
             return
-        mark = np.zeros(self.map.points.capacity, bool)
-        mark[frame.point_rows[frame.inliers()]] = True
-        best, best_n = None, -1
-        for k in cands.values():
-            r = k.point_rows
-            n = int(mark[r[r >= 0]].sum())
-            if n > best_n:
-                best, best_n = k, n
-        if best is not None and best_n > 0:
-            self.ref_kf = best
+        uniq, counts = np.unique(np.asarray(ids, np.int64), return_counts=True)
+        # most shared points first; on a tie the newest keyframe (ids grow with time)
+        for i in np.lexsort((-uniq, -counts)).tolist():
+            best = kfs.get(int(uniq[i]))
+            if best is not None:
+                self.ref_kf = best
+                return
 
     def _track_local_map(self, frame: Frame) -> bool:
         assert frame.T_cam_world is not None
