@@ -13,7 +13,7 @@ from edge.cli_util import run_with_error_boundary, setup_logging
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from bench import ate_cmd, suite
+    from bench import ate_cmd, blackout, suite
     from bench.scenes import synth_cmd
 
     parser = argparse.ArgumentParser(
@@ -25,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth_cmd.register(sub)
     suite.register(sub)
     ate_cmd.register(sub)
+    blackout.register(sub)
     return parser
 
 

@@ -42,7 +42,7 @@ class ImageCheck:
     """Classifies each frame of a stream in order; it remembers the previous frame's images.
 
     ``check(frame)`` returns ``None`` for a frame worth tracking, else its :data:`BlindKind`.
-    Frozen is tested first (a frozen black frame is reported as frozen). Costs well under a
+    Black and saturated come before frozen (a run of black frames is black). Costs well under a
     millisecond per 752x480 pair (one compare, one copy, two counts on 1/16 of the pixels).
     """
 
@@ -65,9 +65,10 @@ class ImageCheck:
         # copies: a driver may hand out the same buffer again with new contents
         self._prev_left = left.copy()
         self._prev_right = None if right is None else right.copy()
-        if frozen:
-            return "frozen"
-        return self.exposure(left)
+        exposure = self.exposure(left)
+        if exposure is not None:
+            return exposure
+        return "frozen" if frozen else None
 
     def exposure(self, image: GrayImage) -> BlindKind | None:
         """``"black"``, ``"saturated"`` or ``None`` for one 8-bit grey image ``(h, w)``."""
