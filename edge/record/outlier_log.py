@@ -34,7 +34,10 @@ Layout, version 1::
       crc32        uint32    zlib.crc32 of the record from its magic to the last entry
 
 Entries exist only for frames that were tracked (state 1) or whose tracking attempt produced
-matches; a lost frame is recorded with its state and usually no entries.
+matches; a lost frame is recorded with its state and usually no entries. A frame whose image
+carried no information (black, saturated or frozen, see ``edge/image_check.py``) has
+``n_keypoints`` 0, no entries and a NaN pose; a frozen one keeps the tracker's state (it can be
+1, ok, without a pose).
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ import pytest
 
 from bench.scenes.catalog import SceneParams, build_scene
 from bench.scenes.sequence import SequenceRenderer, calibration
+from edge.record.outlier_log import OutlierLogReader
 from edge.record.writer import RecordingWriter
 from edge.run_cmd import main
 from edge.trajectory import read_tum
@@ -51,8 +52,9 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_blackout_then_a_mapped_view_tracks_every_real_frame(
     recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    traj = tmp_path / "t.txt"
-    assert main(["--replay", str(recording), "--trajectory", str(traj), "--no-publish"]) == 0
+    traj, log = tmp_path / "t.txt", tmp_path / "o.log"
+    assert main(["--replay", str(recording), "--trajectory", str(traj), "--outlier-log",
+                 str(log), "--no-publish"]) == 0
     est = read_tum(traj)
     posed = (est.t_ns // PERIOD_NS).tolist()
     # 0-9 tracked; 10-13 blind; 14 relocalised; 15 frozen (no pose); 16-21 tracked
@@ -70,3 +72,9 @@ def test_blackout_then_a_mapped_view_tracks_every_real_frame(
     assert lines[i + 2].strip() == "tracking lost at frame 10: image black"
     assert lines[i + 3].strip() == "relocalised at frame 14"
     assert f"tracked    {len(posed)} / 22 frames" in out
+    # the outlier log has one record per input frame; blind ones carry no match
+    recs = OutlierLogReader(log).frames()
+    assert len(recs) == 22
+    assert [r.state for r in recs[10:16]] == ["lost"] * 4 + ["ok", "ok"]
+    assert all(r.entries.shape[0] == 0 and r.T_world_cam is None for r in recs[10:14])
+    assert recs[15].entries.shape[0] == 0 and recs[15].T_world_cam is None
