@@ -143,6 +143,8 @@ class Tracker:
                     new_map = self._maybe_new_map(frame)
                     if new_map is not None:
                         # a stereo frame can start the new map itself: one announcement
+                        frame.point_rows[:] = -1  # matches of a failed attempt, old map
+                        frame.outlier[:] = False
                         init, recovered = self._initialize(frame)
                         event = new_map + (f"; {init}" if init is not None else "")
                         kind = "new map"
