@@ -2,9 +2,9 @@
 
 The recording (native format, ground truth included) has three parts:
 
-1. ``--frames`` frames of a room tour: the camera sways in front of the far wall, then turns
-   round (over a quarter of the frames) and sways in front of the back wall, so that where it
-   ends no keyframe sees where it started;
+1. ``--frames`` frames of a room tour: the camera walks from side to side in front of the far
+   wall, then turns round (over a quarter of the frames) and walks along the back wall, so that
+   where it ends no keyframe sees where it started;
 2. ``--black`` black frames (the lens covered; no ground truth);
 3. ``--revisit`` frames of the start of the tour again (already mapped), with their
    ground-truth poses, continuing the timestamps.
@@ -42,17 +42,21 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TourPath:
-    """The camera sways near the room centre, looking at ``target``; between ``turn_from_s``
+    """The camera walks from side to side across the room (``walk_m`` either way of the centre,
+    one way in ``walk_period_s / 2``), swaying, looking at ``target``; between ``turn_from_s``
     and ``turn_to_s`` the target swings (smoothly) by ``turn_rad`` about the vertical axis."""
 
     turn_from_s: float
     turn_to_s: float
     turn_rad: float = math.radians(165.0)
     target: tuple[float, float, float] = (0.1, 0.1, 2.2)
+    walk_m: float = 1.2
+    walk_period_s: float = 16.0
 
     def pose(self, t_s: float) -> Matrix:
-        p = np.array([0.2 * math.sin(0.9 * t_s), 0.04 * math.sin(1.3 * t_s + 1.0),
-                      0.1 * math.sin(0.6 * t_s + 2.0)])
+        walk = self.walk_m * math.sin(2 * math.pi * t_s / self.walk_period_s)
+        p = np.array([walk + 0.1 * math.sin(0.9 * t_s), 0.04 * math.sin(1.3 * t_s + 1.0),
+                      0.25 * math.sin(0.6 * t_s + 2.0)])
         s = smoothstep((t_s - self.turn_from_s) / (self.turn_to_s - self.turn_from_s))
         a = s * self.turn_rad + 0.15 * math.sin(0.7 * t_s)
         tx, ty, tz = self.target
