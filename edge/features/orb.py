@@ -3,13 +3,14 @@
 Per image:
 
 1. an 8-level pyramid, scale 1.2 (:mod:`edge.features.pyramid`);
-2. per level, ONE ``cv2.FAST`` call (non-max suppressed) at the low threshold (7) over the
-   level's interior (at least ``EDGE_PX`` = 19 px from the border, so the descriptor patch fits).
-   FAST's score does not depend on the threshold, and a corner scoring >= 20 is only ever
-   suppressed by a stronger one, so the corners scoring >= 20 are exactly what FAST at the high
-   threshold (20) finds. ORB-SLAM2's rule, "high threshold per ~30 px cell, the low one in cells
-   where nothing was found", is then one vectorised filter over all levels: a weak corner is kept
-   only in a cell without a strong one;
+2. per level, FAST corners (non-max suppressed) over the level's interior (at least ``EDGE_PX``
+   = 19 px from the border, so the descriptor patch fits) by ORB-SLAM2's rule: the high
+   threshold (20) everywhere, the low one (7) only in ~30 px cells where the high one found
+   nothing. Run as FAST(20) over the level, then FAST(7) over padded rectangles of empty cells;
+   a level whose cells were mostly empty on the last image runs FAST(7) once and drops the weak
+   corners of occupied cells instead (same corners: FAST's score does not depend on the
+   threshold). Weak corners around strong ones (edges, sensor noise) then cost nothing: on a
+   contrasted noisy texture at 1280x720 this halves the extraction;
 3. per level, a quota of keypoints (a geometric series over levels, as ORB-SLAM2 does) spread over
    the cells, round-robin, strongest first (:func:`edge.features.grid.spread_over_grid_groups`,
    all levels in one pass); what a level cannot fill passes on to the next one, so a fine texture
@@ -30,8 +31,10 @@ run in two threads; see :mod:`edge.features.frontend`.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import cv2
 import numpy as np
@@ -48,6 +51,16 @@ log = logging.getLogger(__name__)
 
 #: Minimum distance (pixels of a level) between a keypoint and that level's border.
 EDGE_PX = 19
+#: FAST keeps this many pixels off the edge of the image it is given.
+_FAST_BORDER = 3
+#: Padding (pixels) of a low-threshold rectangle around its cells: a corner and its 8
+#: non-max-suppression neighbours must be tested as in one pass (3 + 1, and 1 for rounding).
+_SPAN_PAD = 5
+#: Runs of empty cells at most this many cells apart share one low-threshold FAST call.
+_SPAN_GAP = 3
+#: A level whose last image had at least this share of empty cells runs FAST once, at the low
+#: threshold (the second pass would cover most of the level again).
+_ONE_PASS_EMPTY = 0.5
 #: Reference image area for the default keypoint count.
 REFERENCE_SIZE = (752, 480)
 #: Keypoints wanted at the reference size (ORB-SLAM2 uses 1200 on EuRoC's 752x480; scaled by area
@@ -77,6 +90,30 @@ def level_quotas(n_features: int, n_levels: int, scale_factor: float) -> NDArray
     return quotas
 
 
+@dataclass
+class ExtractStats:
+    """What the last :meth:`OrbExtractor.extract` did: FAST corners over all levels (at the
+    high threshold; at the low one, kept in cells without a strong corner) and the CPU
+    milliseconds of the calling thread (``time.thread_time``) per stage."""
+
+    strong: int = 0
+    weak: int = 0
+    pyramid_ms: float = 0.0
+    detect_ms: float = 0.0
+    select_ms: float = 0.0
+    orient_ms: float = 0.0
+    describe_ms: float = 0.0
+
+    @property
+    def candidates(self) -> int:
+        return self.strong + self.weak
+
+    @property
+    def total_ms(self) -> float:
+        return (self.pyramid_ms + self.detect_ms + self.select_ms + self.orient_ms
+                + self.describe_ms)
+
+
 @dataclass(frozen=True)
 class OrbConfig:
     """Extractor settings. ``n_features`` None means :func:`features_for_size` of the image."""
@@ -101,7 +138,12 @@ class OrbExtractor:
         c = self.config
         if c.fast_low > c.fast_high:
             raise ValueError("OrbConfig: fast_low must not exceed fast_high")
+        self._fast_high = cv2.FastFeatureDetector.create(c.fast_high, True)
         self._fast_low = cv2.FastFeatureDetector.create(c.fast_low, True)
+        #: Candidates and stage times of the last :meth:`extract` (benchmarks, tests).
+        self.stats = ExtractStats()
+        #: Per level, the share of empty cells on the last image (chooses how to run FAST).
+        self._empty_share: dict[int, float] = {}
         self._orb = cv2.ORB.create(
             nfeatures=1, scaleFactor=c.scale_factor, nlevels=1, edgeThreshold=EDGE_PX,
             firstLevel=0, WTA_K=2, patchSize=2 * HALF_PATCH + 1,
@@ -120,10 +162,15 @@ class OrbExtractor:
         h, w = image.shape
         if exclude is not None and exclude.shape != image.shape:
             raise ValueError(f"exclude mask {exclude.shape} does not match image {image.shape}")
+        st = self.stats = ExtractStats()
+        t0 = time.thread_time()
         pyramid = build_pyramid(image, c.n_levels, c.scale_factor)
         n_total = c.n_features if c.n_features is not None else features_for_size(w, h)
         quotas = level_quotas(n_total, c.n_levels, c.scale_factor)
+        t1 = time.thread_time()
         cand = self._candidates(pyramid)
+        t2 = time.thread_time()
+        st.pyramid_ms, st.detect_ms = (t1 - t0) * 1e3, (t2 - t1) * 1e3
         if cand is None:
             return Keypoints.empty(), pyramid
         cv_kps, xy, resp, level, cell = cand
@@ -135,9 +182,11 @@ class OrbExtractor:
         wants = _wants_with_carry(quotas, np.bincount(level, minlength=c.n_levels))
         chosen = spread_over_grid_groups(cell, level, resp, wants)
         if chosen.size == 0:
+            st.select_ms = (time.thread_time() - t2) * 1e3
             return Keypoints.empty(), pyramid
         src = chosen if keep is None else keep[chosen]
         xy, resp, level = xy[chosen], resp[chosen], level[chosen]
+        st.select_ms = (time.thread_time() - t2) * 1e3
         return self._describe(pyramid, [cv_kps[i] for i in src.tolist()], xy, resp, level), pyramid
 
     def _candidates(
@@ -146,47 +195,113 @@ class OrbExtractor:
                NDArray[np.int64], NDArray[np.int64]] | None:
         """FAST corners of all levels: strong ones everywhere, weak ones in cells without one.
 
+        The result is, per level, exactly "FAST at the low threshold over the interior, its
+        corners scoring below the high threshold kept only in cells without a strong one", in
+        FAST's raster order. Two ways give it (:meth:`_level_candidates`); each level takes the
+        one that was cheaper for it on the previous image (mostly empty cells: one pass).
+
         Returns ``None`` when there is none, else the OpenCV keypoints (positions relative to the
-        level's interior: do not use them), their level positions ``(n, 2)`` float32, FAST
-        scores ``(n,)`` float32, level ``(n,)`` int64 and cell ``(n,)`` int64 (numbered across
-        levels, level by level).
+        rectangle they were found in: do not use them), their level positions ``(n, 2)`` float32,
+        FAST scores ``(n,)`` float32, level ``(n,)`` int64 and cell ``(n,)`` int64 (numbered
+        across levels, level by level).
         """
         c = self.config
-        pad = 3  # FAST keeps this many pixels off the edge of the image it is given
+        self.stats.strong = self.stats.weak = 0
         kps: list[cv2.KeyPoint] = []
-        xys: list[NDArray[np.float32]] = []
+        parts: list[tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]] = []
         levels: list[NDArray[np.int64]] = []
-        cells: list[NDArray[np.int64]] = []
         n_cells = 0
         for lvl, img in enumerate(pyramid.levels):
             lh, lw = img.shape
             if lh <= 2 * EDGE_PX + 1 or lw <= 2 * EDGE_PX + 1:
                 continue
-            o = EDGE_PX - pad
-            found = self._fast_low.detect(img[o : lh - o, o : lw - o])
             grid = CellGrid.covering(EDGE_PX, EDGE_PX, lw - 2 * EDGE_PX, lh - 2 * EDGE_PX,
                                      c.cell_px)
+            found, xy, resp, cell = self._level_candidates(lvl, img, grid)
             if found:
-                xy = _points(found, o, o)
                 kps.extend(found)
-                xys.append(xy)
+                parts.append((xy, resp, cell + n_cells))
                 levels.append(np.full(len(found), lvl, dtype=np.int64))
-                cells.append(grid.cell_of(xy) + n_cells)
             n_cells += grid.rows * grid.cols
         if not kps:
             return None
-        xy_all = np.concatenate(xys)
-        resp = _responses(kps)
-        cell = np.concatenate(cells)
-        strong = resp >= c.fast_high
-        occupied = np.zeros(n_cells, dtype=bool)
-        occupied[cell[strong]] = True
-        use = np.flatnonzero(strong | ~occupied[cell])
-        level = np.concatenate(levels)
-        if use.size < len(kps):
-            kps = [kps[i] for i in use.tolist()]
-            xy_all, resp, level, cell = xy_all[use], resp[use], level[use], cell[use]
-        return kps, xy_all, resp, level, cell
+        xy_all, resp_all, cell_all = (np.concatenate(p) for p in zip(*parts, strict=True))
+        return kps, xy_all, resp_all, np.concatenate(levels), cell_all
+
+    def _level_candidates(
+        self, lvl: int, img: GrayImage, grid: CellGrid
+    ) -> tuple[list[cv2.KeyPoint], NDArray[np.float32], NDArray[np.float32],
+               NDArray[np.int64]]:
+        """Candidates of one level: keypoints, positions, scores, cells (of ``grid``).
+
+        * one pass: FAST at the low threshold over the interior; the cells holding a corner
+          scoring at least the high threshold (exactly FAST(high)'s corners: a corner's score
+          does not depend on the threshold and only a stronger one suppresses it) are occupied,
+          and their weak corners dropped;
+        * two passes (ORB-SLAM2's rule): FAST at the high threshold over the interior, then at
+          the low one only over the empty cells, a few padded rectangles per row of cells
+          (:func:`_empty_cell_spans`), so every corner and its non-max-suppression neighbours
+          see the pixels they see in one pass. Weak corners in occupied cells (edges, noise
+          around strong corners) then cost nothing.
+
+        The two give the same corners; the level uses two passes while its last image had
+        empty cells over less than :data:`_ONE_PASS_EMPTY` of the level.
+        """
+        c = self.config
+        lh, lw = img.shape
+        o = EDGE_PX - _FAST_BORDER
+        n_grid = grid.rows * grid.cols
+        st = self.stats
+        if self._empty_share.get(lvl, 0.0) >= _ONE_PASS_EMPTY:
+            found = list(self._fast_low.detect(img[o : lh - o, o : lw - o]))
+            xy = _points(found, o, o)
+            resp = _responses(found)
+            cell = grid.cell_of(xy)
+            strong = resp >= c.fast_high
+            occupied = np.zeros(n_grid, dtype=bool)
+            occupied[cell[strong]] = True
+            use = np.flatnonzero(strong | ~occupied[cell])
+            st.strong += int(strong.sum())
+            st.weak += use.size - int(strong.sum())
+            if use.size < len(found):
+                found = [found[i] for i in use.tolist()]
+                xy, resp, cell = xy[use], resp[use], cell[use]
+        else:
+            found = list(self._fast_high.detect(img[o : lh - o, o : lw - o]))
+            xy = _points(found, o, o)
+            cell = grid.cell_of(xy)
+            occupied = np.zeros(n_grid, dtype=bool)
+            occupied[cell] = True
+            st.strong += len(found)
+            spans = _empty_cell_spans(grid, occupied, (o, o, lw - o, lh - o))
+            weak_lists, span_of = [], []
+            for i, (x0, y0, x1, y1) in enumerate(spans.rects.tolist()):
+                weak = self._fast_low.detect(img[y0:y1, x0:x1])
+                if weak:
+                    weak_lists.append(weak)
+                    span_of.append(np.full(len(weak), i, dtype=np.intp))
+            if weak_lists:
+                weak_all = list(chain.from_iterable(weak_lists))
+                span = np.concatenate(span_of)
+                wxy = _points(weak_all, 0, 0)
+                wxy += spans.rects[span, :2].astype(np.float32)
+                wcell = grid.cell_of(wxy)
+                # Only the span's own empty cells: the padding reaches into cells that are
+                # occupied (their corners are the strong ones) or belong to another span.
+                take = np.flatnonzero(~occupied[wcell] & (wcell >= spans.first[span])
+                                      & (wcell < spans.last[span]))
+                if take.size:
+                    found.extend(weak_all[i] for i in take.tolist())
+                    xy = np.concatenate((xy, wxy[take]))
+                    cell = np.concatenate((cell, wcell[take]))
+                    st.weak += take.size
+                    # FAST's own order (rows, then columns), as one pass over the level gives.
+                    raster = np.lexsort((xy[:, 0], xy[:, 1]))
+                    found = [found[i] for i in raster.tolist()]
+                    xy, cell = xy[raster], cell[raster]
+            resp = _responses(found)
+        self._empty_share[lvl] = 1.0 - float(occupied.mean())
+        return found, xy, resp, cell
 
     def _describe(
         self,
@@ -197,6 +312,7 @@ class OrbExtractor:
         level: NDArray[np.int64],
     ) -> Keypoints:
         """Orientation and descriptors of the chosen candidates (grouped by level, ascending)."""
+        t0 = time.thread_time()
         xi = np.rint(xy[:, 0]).astype(np.intp)
         yi = np.rint(xy[:, 1]).astype(np.intp)
         bounds = np.searchsorted(level, np.arange(self.config.n_levels + 1))
@@ -204,6 +320,8 @@ class OrbExtractor:
         for lvl in np.unique(level).tolist():
             a, b = int(bounds[lvl]), int(bounds[lvl + 1])
             angle[a:b] = intensity_centroid_angle(pyramid.levels[lvl], xi[a:b], yi[a:b])
+        t1 = time.thread_time()
+        self.stats.orient_ms = (t1 - t0) * 1e3
         # Reuse FAST's keypoint objects (octave 0 already): cheaper than building new ones.
         for k, x, y, ang in zip(selected, xy[:, 0].tolist(), xy[:, 1].tolist(),
                                 angle.tolist(), strict=True):
@@ -222,6 +340,7 @@ class OrbExtractor:
                 log.debug("level %d: ORB dropped %d keypoints", lvl, b - a - idx.size)
             parts.append(np.asarray(desc, dtype=np.uint8).reshape(-1, DESCRIPTOR_BYTES))
             kept.append(idx)
+        self.stats.describe_ms = (time.thread_time() - t1) * 1e3
         if not parts:
             return Keypoints.empty()
         sel = np.concatenate(kept)
@@ -236,6 +355,53 @@ class OrbExtractor:
             response=sel_resp,
             descriptors=np.concatenate(parts),
         )
+
+
+@dataclass(frozen=True)
+class _Spans:
+    """Rectangles over empty cells: ``rects`` ``(n, 4)`` int64 ``x0, y0, x1, y1`` (pixels,
+    ``[x0, x1) x [y0, y1)``) and the cell numbers ``first <= cell < last`` ``(n,)`` of each."""
+
+    rects: NDArray[np.int64]
+    first: NDArray[np.int64]
+    last: NDArray[np.int64]
+
+
+def _empty_cell_spans(
+    grid: CellGrid, occupied: NDArray[np.bool_], bounds: tuple[int, int, int, int]
+) -> _Spans:
+    """Rectangles that cover the grid's empty cells, a few per row of cells.
+
+    Per row, the runs of empty cells, runs at most :data:`_SPAN_GAP` cells apart merged (fewer
+    FAST calls for a little more area). Each rectangle is the span's cells plus
+    :data:`_SPAN_PAD` pixels, clipped to ``bounds`` (the ``(x0, y0, x1, y1)`` FAST would be run
+    on in one pass); a span ending at the grid's last column or row reaches the bound.
+    """
+    bx0, by0, bx1, by1 = bounds
+    rows, cols = grid.rows, grid.cols
+    empty = np.zeros((rows, cols + 2), dtype=np.int8)
+    empty[:, 1:-1] = ~occupied.reshape(rows, cols)
+    step = np.diff(empty, axis=1)  # +1 where a run starts, -1 one past its end
+    r_start, c_start = np.nonzero(step == 1)
+    _, c_end = np.nonzero(step == -1)  # same row-major order: one end per start
+    if r_start.size == 0:
+        none = np.zeros(0, np.int64)
+        return _Spans(np.zeros((0, 4), np.int64), none, none)
+    # Merge a run into the previous one of its row when the gap is small.
+    joins = np.zeros(r_start.size, dtype=bool)
+    joins[1:] = (r_start[1:] == r_start[:-1]) & (c_start[1:] - c_end[:-1] <= _SPAN_GAP)
+    head = np.flatnonzero(~joins)
+    tail = np.append(head[1:], r_start.size) - 1
+    row, c0, c1 = r_start[head], c_start[head], c_end[tail]
+    x0 = np.maximum(bx0, np.floor(grid.origin_x + c0 * grid.cell_w).astype(np.int64) - _SPAN_PAD)
+    x1 = np.where(c1 == cols, bx1, np.minimum(
+        bx1, np.ceil(grid.origin_x + c1 * grid.cell_w).astype(np.int64) + _SPAN_PAD))
+    y0 = np.maximum(by0, np.floor(grid.origin_y + row * grid.cell_h).astype(np.int64)
+                    - _SPAN_PAD)
+    y1 = np.where(row == rows - 1, by1, np.minimum(
+        by1, np.ceil(grid.origin_y + (row + 1) * grid.cell_h).astype(np.int64) + _SPAN_PAD))
+    rects = np.stack([x0, y0, x1, y1], axis=1).astype(np.int64)
+    return _Spans(rects, (row * cols + c0).astype(np.int64), (row * cols + c1).astype(np.int64))
 
 
 def _wants_with_carry(

@@ -186,3 +186,64 @@ def test_strong_candidates_are_exactly_what_fast_at_the_high_threshold_finds(
     weak = resp < 20
     assert weak.any()
     assert not set(cell[weak].tolist()) & set(cell[~weak].tolist())
+
+
+def _one_pass_candidates(
+    pyramid: object, fast_low: int = 7, fast_high: int = 20, cell_px: float = 30.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The definition the extractor implements faster: ONE FAST pass at the low threshold over
+    each level's interior, weak corners kept only in cells without a strong one. Returns the
+    level positions, scores and levels in FAST's order."""
+    from edge.features.grid import CellGrid
+    from edge.features.orb import EDGE_PX
+
+    det = cv2.FastFeatureDetector.create(fast_low, True)
+    xys, resps, lvls = [], [], []
+    for lvl, img in enumerate(pyramid.levels):  # type: ignore[attr-defined]
+        lh, lw = img.shape
+        if lh <= 2 * EDGE_PX + 1 or lw <= 2 * EDGE_PX + 1:
+            continue
+        o = EDGE_PX - 3
+        kps = det.detect(img[o : lh - o, o : lw - o])
+        if not kps:
+            continue
+        xy = np.asarray(cv2.KeyPoint.convert(kps), np.float32).reshape(-1, 2) + o
+        resp = np.array([k.response for k in kps], np.float32)
+        grid = CellGrid.covering(EDGE_PX, EDGE_PX, lw - 2 * EDGE_PX, lh - 2 * EDGE_PX, cell_px)
+        cell = grid.cell_of(xy)
+        occupied = np.zeros(grid.rows * grid.cols, bool)
+        occupied[cell[resp >= fast_high]] = True
+        keep = (resp >= fast_high) | ~occupied[cell]
+        xys.append(xy[keep])
+        resps.append(resp[keep])
+        lvls.append(np.full(int(keep.sum()), lvl))
+    return np.concatenate(xys), np.concatenate(resps), np.concatenate(lvls)
+
+
+@pytest.mark.parametrize("noise", [0.0, 1.5, 4.0])
+@pytest.mark.parametrize("one_pass", [False, True])
+def test_candidates_equal_one_low_threshold_pass_filtered_by_cell(
+    image: np.ndarray, noise: float, one_pass: bool
+) -> None:
+    # Two passes run the low threshold only on cells without a strong corner, in padded
+    # rectangles; either way the result must be exactly that of one low-threshold pass over the
+    # whole level (same corners, same order), on an image with flat areas (few strong cells)
+    # and noise (many weak corners).
+    rng = np.random.default_rng(3)
+    img = image.astype(np.float32)
+    img[:, :300] = cv2.GaussianBlur(img[:, :300], (0, 0), 6.0)  # weak texture on the left
+    img += rng.standard_normal(img.shape).astype(np.float32) * noise
+    img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    ex = OrbExtractor()
+    pyramid = ex.extract(img8)[1]
+    ex._empty_share = dict.fromkeys(range(N_LEVELS), 1.0 if one_pass else 0.0)
+    cand = ex._candidates(pyramid)
+    assert cand is not None
+    _, xy, resp, level, _ = cand
+    ref_xy, ref_resp, ref_level = _one_pass_candidates(pyramid)
+    assert (resp < 20).sum() > 100  # the weak pass did find corners
+    np.testing.assert_array_equal(level, ref_level)
+    np.testing.assert_array_equal(xy, ref_xy)
+    np.testing.assert_array_equal(resp, ref_resp)
+    assert ex.stats.candidates == len(resp)
+    assert ex.stats.weak == int((resp < 20).sum())
