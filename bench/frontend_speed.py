@@ -1,19 +1,27 @@
 """Cost and accuracy of the feature front end (ORB on both images + stereo matching).
 
-Run: ``python -m bench.frontend_speed [--frames 30] [--recording recordings/easy_dragon]
-[--scene easy_dragon] [--cv-threads 1]``. Two inputs:
+Run: ``python -m bench.frontend_speed [--frames 10] [--recording recordings/easy_dragon]
+[--scene easy_dragon] [--cv-threads 1]``. Inputs, each at 752x480 and 1280x720 (presets of
+``bench.scenes``), clean and with camera-like noise (a 0.6 px Gaussian blur, then Gaussian noise
+of sigma 1.5 grey levels: what a real camera delivers):
 
-* the committed 752x480 recording (JPEG-decoded, as ``edge-slam --replay`` sees it), and
-* a rendered 1280x720 scene (``bench.scenes`` ``SceneParams(scene, preset='1280x720')``).
+* the rendered scene (``--scene``, default ``easy_dragon``: a room of flat-shaded boxes);
+* a textured wall: a fronto-parallel plane covered with 1/f ("natural image") texture of
+  contrast sigma 20, seen at a disparity of 24 px, moving sideways 3 px per frame;
+* the committed 752x480 recording (JPEG-decoded, as ``edge-slam --replay`` sees it), as is.
 
 For each it prints, as a Markdown table, the MEDIAN over frames of:
 
-* per-thread CPU milliseconds (``time.thread_time``) of extracting the left image, the right
-  image and stereo matching, each run alone on the calling thread;
+* FAST candidates per image (strong: at the high threshold; weak: at the low threshold, kept in
+  cells without a strong one) and keypoints per image;
+* per-thread CPU milliseconds (``time.thread_time``) of the extraction's stages (pyramid, FAST,
+  selection over the grid, orientation, descriptors) on the left image, of extracting the right
+  image and of stereo matching, each run alone on the calling thread;
 * wall milliseconds of ``StereoFrontend.process`` (right image in the worker thread);
-* keypoints per image and the fraction of left keypoints with a stereo match.
+* the fraction of left keypoints with a stereo match;
 
-On rendered frames (which carry the true inverse depth) it also prints the stereo accuracy:
+then the noisy / clean ratio of the extraction CPU per input. On rendered frames (which carry the
+true inverse depth) and on the wall (true disparity 24 px) it also prints the stereo accuracy:
 median ``|disparity - fx * b / z|`` over matched keypoints, and the share off by more than one
 pixel of the keypoint's pyramid level ("wrong"). The machine may be shared: CPU time per thread
 and medians are used so that other processes disturb the numbers little; compare rows of one run.
@@ -32,7 +40,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from bench.scenes.catalog import SceneParams, build_scene
+from bench.scenes.catalog import PRESETS, SceneParams, build_scene
+from bench.scenes.render import to_uint8
 from bench.scenes.sequence import SequenceRenderer
 from edge.calib.rectify import Rectifier
 from edge.features.frontend import StereoFrontend
@@ -44,12 +53,38 @@ from edge.types import GrayImage, RectifiedCamera
 
 Pair = tuple[GrayImage, GrayImage]
 
+#: Camera-like sensor: blur (px), then Gaussian noise (grey levels).
+PSF_SIGMA = 0.6
+NOISE_SIGMA = 1.5
+#: The textured wall: disparity (px), texture contrast (grey-level sigma), sideways motion (px).
+WALL_DISPARITY = 24
+WALL_CONTRAST = 20.0
+WALL_STEP = 3
+
+
+@dataclass(frozen=True)
+class Input:
+    """Stereo pairs of one input with what is known of their truth."""
+
+    label: str
+    pairs: list[Pair]
+    camera: RectifiedCamera
+    #: Per pair, the true inverse depth of the left image (1/m), if known.
+    inv_depths: list[NDArray[np.float32]] | None = None
+
 
 @dataclass(frozen=True)
 class SpeedRow:
-    """Median costs of one input (milliseconds; ``n_kp`` keypoints per left image)."""
+    """Median costs of one input (CPU milliseconds; counts per left image)."""
 
     label: str
+    strong: float
+    weak: float
+    pyramid: float
+    detect: float
+    select: float
+    orient: float
+    describe: float
     extract_left_cpu: float
     extract_right_cpu: float
     match_cpu: float
@@ -85,48 +120,92 @@ def recording_pairs(path: Path, n: int) -> tuple[list[Pair], RectifiedCamera]:
     return pairs, rect.camera
 
 
-def rendered_frames(
-    scene_name: str, preset: str, n: int
-) -> tuple[list[Pair], list[NDArray[np.float32]], RectifiedCamera]:
-    """``n`` rendered pairs of a scene, the true inverse depth of each left image, the camera."""
+def _sensor(image: NDArray[np.float32], noisy: bool, seed: list[int]) -> GrayImage:
+    """``image`` through the camera-like sensor: blur, then noise when ``noisy``."""
+    rng = np.random.default_rng(seed)
+    return to_uint8(image, NOISE_SIGMA if noisy else 0.0, rng, PSF_SIGMA)
+
+
+def rendered_inputs(scene_name: str, preset: str, n: int) -> tuple[Input, Input]:
+    """``n`` frames of a rendered scene, clean and noisy, with the true inverse depths."""
     scene = build_scene(SceneParams(scene_name, preset=preset, frames=n))
     renderer = SequenceRenderer(scene)
-    pairs, inv_depths = [], []
+    clean, noisy, inv_depths = [], [], []
     for i in range(n):
-        f = renderer.frame(i)
-        pairs.append((f.left, f.right))
-        inv_depths.append(renderer.views(i)[0].inv_depth)
-    return pairs, inv_depths, scene.camera
+        left, right = renderer.views(i)
+        clean.append((_sensor(left.image, False, [i, 0]), _sensor(right.image, False, [i, 1])))
+        noisy.append((_sensor(left.image, True, [i, 0]), _sensor(right.image, True, [i, 1])))
+        inv_depths.append(left.inv_depth)
+    name = f"{scene_name} {preset}"
+    return (Input(f"{name} clean", clean, scene.camera, inv_depths),
+            Input(f"{name} noisy", noisy, scene.camera, inv_depths))
 
 
-def measure_speed(label: str, pairs: Sequence[Pair], camera: RectifiedCamera,
-                  repeats: int = 2) -> SpeedRow:
-    """Median per-stage costs of the front end over ``pairs`` (each pair run ``repeats`` times)."""
+def one_over_f_texture(height: int, width: int, seed: int = 0) -> NDArray[np.float32]:
+    """``(height, width)`` float32 texture with a 1/f amplitude spectrum (the statistics of
+    natural images), mean 128, standard deviation :data:`WALL_CONTRAST`."""
+    rng = np.random.default_rng(seed)
+    fy = np.fft.fftfreq(height)[:, None]
+    fx = np.fft.rfftfreq(width)[None, :]
+    radius = np.hypot(fx, fy)
+    radius[0, 0] = 1.0
+    spectrum = np.fft.rfft2(rng.standard_normal((height, width))) / radius
+    spectrum[0, 0] = 0.0
+    tex = np.fft.irfft2(spectrum, s=(height, width))
+    return (128.0 + tex * (WALL_CONTRAST / tex.std())).astype(np.float32)
+
+
+def wall_inputs(preset: str, n: int) -> tuple[Input, Input]:
+    """The textured wall at ``preset``'s size, clean and noisy: ``n`` pairs, true disparity
+    :data:`WALL_DISPARITY` px everywhere (right pixel ``u`` sees left pixel ``u + d``)."""
+    p = PRESETS[preset]
+    d = WALL_DISPARITY
+    tex = one_over_f_texture(p.height, p.width + d + WALL_STEP * n)
+    depth = p.fx * 0.12 / d
+    camera = RectifiedCamera(p.width, p.height, p.fx, p.fx, p.cx, p.cy, 0.12)
+    inv = np.full((p.height, p.width), 1.0 / depth, np.float32)
+    clean, noisy = [], []
+    for i in range(n):
+        x = WALL_STEP * i
+        left, right = tex[:, x : x + p.width], tex[:, x + d : x + d + p.width]
+        clean.append((_sensor(left, False, [i, 0]), _sensor(right, False, [i, 1])))
+        noisy.append((_sensor(left, True, [i, 0]), _sensor(right, True, [i, 1])))
+    name = f"textured wall {preset}"
+    return (Input(f"{name} clean", clean, camera, [inv] * n),
+            Input(f"{name} noisy", noisy, camera, [inv] * n))
+
+
+def measure_speed(inp: Input, repeats: int = 2) -> SpeedRow:
+    """Median per-stage costs of the front end over ``inp`` (each pair run ``repeats`` times)."""
     left_ex, right_ex = OrbExtractor(), OrbExtractor()
-    cpu: list[tuple[float, float, float]] = []
+    rows: list[list[float]] = []
     wall: list[float] = []
-    n_kp: list[int] = []
-    matched: list[float] = []
-    with StereoFrontend(camera, parallel=True) as frontend:
-        frontend.process(*pairs[0])  # warm-up: thread start, first allocations
+    with StereoFrontend(inp.camera, parallel=True) as frontend:
+        frontend.process(*inp.pairs[0])  # warm-up: thread start, first allocations
+        left_ex.extract(inp.pairs[0][0])
+        right_ex.extract(inp.pairs[0][1])
         for _ in range(repeats):
-            for left, right in pairs:
+            for left, right in inp.pairs:
                 t0 = time.thread_time()
                 kl, pl = left_ex.extract(left)
                 t1 = time.thread_time()
                 kr, pr = right_ex.extract(right)
                 t2 = time.thread_time()
-                sk = match_stereo(kl, pl, kr, pr, camera)
+                sk = match_stereo(kl, pl, kr, pr, inp.camera)
                 t3 = time.thread_time()
-                cpu.append(((t1 - t0) * 1e3, (t2 - t1) * 1e3, (t3 - t2) * 1e3))
+                st = left_ex.stats
+                rows.append([st.strong, st.weak, st.pyramid_ms, st.detect_ms, st.select_ms,
+                             st.orient_ms, st.describe_ms, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
+                             (t3 - t2) * 1e3, len(kl),
+                             float(sk.matched.mean()) if len(sk) else 0.0])
                 w0 = time.perf_counter()
                 frontend.process(left, right)
                 wall.append((time.perf_counter() - w0) * 1e3)
-                n_kp.append(len(kl))
-                matched.append(float(sk.matched.mean()) if len(sk) else 0.0)
-    med = [statistics.median(c[i] for c in cpu) for i in range(3)]
-    return SpeedRow(label, med[0], med[1], med[2], statistics.median(wall),
-                    statistics.median(n_kp), statistics.median(matched))
+    med = [statistics.median(r[i] for r in rows) for i in range(len(rows[0]))]
+    return SpeedRow(inp.label, strong=med[0], weak=med[1], pyramid=med[2], detect=med[3],
+                    select=med[4], orient=med[5], describe=med[6], extract_left_cpu=med[7],
+                    extract_right_cpu=med[8], match_cpu=med[9],
+                    frontend_wall=statistics.median(wall), n_kp=med[10], matched=med[11])
 
 
 def disparity_errors(sk: StereoKeypoints, inv_depth: NDArray[np.float32],
@@ -150,31 +229,54 @@ def disparity_errors(sk: StereoKeypoints, inv_depth: NDArray[np.float32],
     return (disp - truth)[smooth], sk.left.octave[m][smooth]
 
 
-def measure_accuracy(label: str, pairs: Sequence[Pair], inv_depths: Sequence[NDArray[np.float32]],
-                     camera: RectifiedCamera) -> AccuracyRow:
-    """Stereo accuracy of the front end over rendered ``pairs`` with true inverse depths."""
+def measure_accuracy(inp: Input) -> AccuracyRow:
+    """Stereo accuracy of the front end over ``inp`` (which must carry true inverse depths)."""
+    if inp.inv_depths is None:
+        raise ValueError(f"{inp.label}: no true depth to measure the accuracy against")
     errs, octs, matched = [], [], []
-    with StereoFrontend(camera, parallel=False) as frontend:
-        for (left, right), inv in zip(pairs, inv_depths, strict=True):
+    with StereoFrontend(inp.camera, parallel=False) as frontend:
+        for (left, right), inv in zip(inp.pairs, inp.inv_depths, strict=True):
             sk = frontend.process(left, right).stereo
-            e, o = disparity_errors(sk, inv, camera)
+            e, o = disparity_errors(sk, inv, inp.camera)
             errs.append(e)
             octs.append(o)
             matched.append(float(sk.matched.mean()))
     err, octave = np.concatenate(errs), np.concatenate(octs)
     wrong = np.abs(err) > LEVEL_SCALE[octave]
-    return AccuracyRow(label, float(np.median(np.abs(err))), 100.0 * float(wrong.mean()),
+    return AccuracyRow(inp.label, float(np.median(np.abs(err))), 100.0 * float(wrong.mean()),
                        100.0 * statistics.median(matched), int(err.size))
 
 
 def speed_table(rows: Sequence[SpeedRow]) -> str:
-    """Markdown table of speed rows."""
-    out = ["| input | extract left CPU ms | extract right CPU ms | match CPU ms | total CPU ms "
-           "| frontend wall ms | keypoints | matched |",
-           "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    out += [f"| {r.label} | {r.extract_left_cpu:.2f} | {r.extract_right_cpu:.2f} | "
-            f"{r.match_cpu:.2f} | {r.total_cpu:.2f} | {r.frontend_wall:.2f} | {r.n_kp:.0f} | "
-            f"{100 * r.matched:.0f} % |" for r in rows]
+    """Markdown table of speed rows (CPU ms of the left image's stages, then totals)."""
+    out = ["| input | FAST strong | FAST weak | keypoints | pyramid | FAST | select | orient "
+           "| describe | extract left | extract right | match | total CPU | frontend wall "
+           "| matched |",
+           "|---|" + "---:|" * 14]
+    out += [f"| {r.label} | {r.strong:.0f} | {r.weak:.0f} | {r.n_kp:.0f} | {r.pyramid:.2f} | "
+            f"{r.detect:.2f} | {r.select:.2f} | {r.orient:.2f} | {r.describe:.2f} | "
+            f"{r.extract_left_cpu:.2f} | {r.extract_right_cpu:.2f} | {r.match_cpu:.2f} | "
+            f"{r.total_cpu:.2f} | {r.frontend_wall:.2f} | {100 * r.matched:.0f} % |"
+            for r in rows]
+    return "\n".join(out)
+
+
+def noise_table(rows: Sequence[SpeedRow]) -> str:
+    """Noisy / clean ratios of the extraction (both images' CPU) and of the candidates."""
+    by_label = {r.label: r for r in rows}
+    out = ["| input | extraction CPU clean ms | noisy ms | noisy / clean | candidates noisy / "
+           "clean |", "|---|---:|---:|---:|---:|"]
+    for label, noisy in by_label.items():
+        if not label.endswith(" noisy"):
+            continue
+        clean = by_label.get(label[: -len(" noisy")] + " clean")
+        if clean is None:
+            continue
+        c = clean.extract_left_cpu + clean.extract_right_cpu
+        n = noisy.extract_left_cpu + noisy.extract_right_cpu
+        cand = (noisy.strong + noisy.weak) / max(clean.strong + clean.weak, 1.0)
+        out.append(f"| {label[: -len(' noisy')]} | {c:.2f} | {n:.2f} | {n / c:.2f} | "
+                   f"{cand:.2f} |")
     return "\n".join(out)
 
 
@@ -190,29 +292,30 @@ def accuracy_table(rows: Sequence[AccuracyRow]) -> str:
 def run(args: argparse.Namespace, say: Callable[[str], None]) -> None:
     """Measure and report through ``say`` (one Markdown block per table)."""
     cv2.setNumThreads(args.cv_threads)
+    inputs: list[Input] = []
+    for preset in ("752x480", "1280x720"):
+        inputs += rendered_inputs(args.scene, preset, args.frames)
+        inputs += wall_inputs(preset, args.frames)
     rec_pairs, rec_cam = recording_pairs(Path(args.recording), args.frames)
-    hd_pairs, hd_inv, hd_cam = rendered_frames(args.scene, "1280x720", args.frames)
-    vga_pairs, vga_inv, vga_cam = rendered_frames(args.scene, "752x480", args.frames)
-    say(f"cv2 threads: {args.cv_threads}; {args.frames} frames; medians\n")
-    say(speed_table([
-        measure_speed(f"{Path(args.recording).name} 752x480 (recording)", rec_pairs, rec_cam),
-        measure_speed(f"{args.scene} 1280x720 (rendered)", hd_pairs, hd_cam),
-    ]))
+    rec = Input(f"{Path(args.recording).name} 752x480 (recording, JPEG)", rec_pairs, rec_cam)
+    say(f"cv2 threads: {args.cv_threads}; {args.frames} frames per input; medians; CPU ms "
+        "per thread; FAST counts and stage times of the left image\n")
+    rows = [measure_speed(inp) for inp in [*inputs, rec]]
+    say(speed_table(rows))
     say("")
-    say(accuracy_table([
-        measure_accuracy(f"{args.scene} 752x480 (rendered)", vga_pairs, vga_inv, vga_cam),
-        measure_accuracy(f"{args.scene} 1280x720 (rendered)", hd_pairs, hd_inv, hd_cam),
-    ]))
+    say(noise_table(rows))
+    say("")
+    say(accuracy_table([measure_accuracy(inp) for inp in inputs]))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.frontend_speed",
                                      description=__doc__.split("\n\n")[0] if __doc__ else None)
-    parser.add_argument("--frames", type=int, default=30, help="frames per input (default 30)")
+    parser.add_argument("--frames", type=int, default=10, help="frames per input (default 10)")
     parser.add_argument("--recording", default="recordings/easy_dragon",
                         help="752x480 recording to time (default recordings/easy_dragon)")
     parser.add_argument("--scene", default="easy_dragon",
-                        help="scene rendered at 1280x720 and 752x480 (default easy_dragon)")
+                        help="scene rendered at 752x480 and 1280x720 (default easy_dragon)")
     parser.add_argument("--cv-threads", type=int, default=1,
                         help="cv2.setNumThreads (default 1: per-thread CPU is then exact)")
     args = parser.parse_args(argv)
