@@ -34,6 +34,7 @@ from edge.slam.monocular import MonocularInitializer
 from edge.slam.stereo_init import StereoInitializer
 from edge.slam.tracking import Tracker
 from edge.slam.tracking_types import Initializer, TrackingConfig, TrackingState
+from edge.sources.prefetch import prefetched
 from edge.types import BoolMask, StereoFrame
 
 log = logging.getLogger(__name__)
@@ -78,6 +79,9 @@ class FrameResult:
     #: first; a trajectory writer emits them before this frame.
     recovered: tuple[FrameResult, ...] = ()
 
+
+#: Frames :meth:`EdgeRuntime.process_stream` reads ahead of the front end.
+READ_AHEAD = 2
 
 #: Per-stage times kept for the medians (the means use running sums): memory stays flat.
 _RECENT_TIMES = 4096
@@ -160,11 +164,14 @@ class EdgeRuntime:
     def process_stream(self, frames: Iterable[StereoFrame]) -> Iterator[FrameResult]:
         """Results of ``frames`` in order, with the front end one frame ahead.
 
-        Reading, rectifying, masking, ORB extraction and stereo matching of frame ``k + 1``
-        run in a worker thread while frame ``k`` is tracked (OpenCV releases the GIL), so on two
-        cores the two halves overlap. Results are exactly those of :meth:`process`.
+        Rectifying, masking, ORB extraction and stereo matching of frame ``k + 1`` run in a
+        worker thread while frame ``k`` is tracked (OpenCV releases the GIL), so on two cores
+        the two halves overlap; reading (decoding) runs in a third thread, up to
+        :data:`READ_AHEAD` frames ahead (:func:`edge.sources.prefetch.prefetched`), so the
+        ``read`` stage is the time the front end waited for a frame. Results are exactly those
+        of :meth:`process`.
         """
-        it = iter(frames)
+        it = prefetched(frames, READ_AHEAD, name="read")
 
         def read_and_front() -> _Front | None:
             t0 = time.perf_counter()
@@ -176,14 +183,17 @@ class EdgeRuntime:
             front.ms = {"read": read_ms, **front.ms}
             return front
 
-        with ThreadPoolExecutor(1, thread_name_prefix="frontend") as pool:
-            fut = pool.submit(read_and_front)
-            while True:
-                front = fut.result()
-                if front is None:
-                    return
+        try:
+            with ThreadPoolExecutor(1, thread_name_prefix="frontend") as pool:
                 fut = pool.submit(read_and_front)
-                yield self._back(front)
+                while True:
+                    front = fut.result()
+                    if front is None:
+                        return
+                    fut = pool.submit(read_and_front)
+                    yield self._back(front)
+        finally:
+            it.close()  # the worker is done with it: stop the reader thread
 
     def _front(self, frame: StereoFrame) -> _Front:
         """rectify -> mask -> extract (+ drop dynamic keypoints) -> stereo match."""

@@ -10,7 +10,8 @@ Layout (``DIR/mav0/...`` or ``DIR`` itself being ``mav0``)::
     mask0/data.csv, mask0/data/*.png                     optional (this project's addition): left
                                                          ground-truth dynamic masks, 0 / 255
 
-Left and right images are paired by equal timestamps (unpaired images are skipped and counted).
+Left and right images are paired by equal timestamps (unpaired images are skipped and counted);
+``reader[i]`` decodes the two PNGs at the same time, the right one in a worker thread.
 The calibration comes from the two ``sensor.yaml`` (``T_BS`` places each camera in the body
 frame): ``T_right_left = T_BS1⁻¹ · T_BS0``, ``T_body_left = T_BS0``. The pair counts as already
 rectified when it has no distortion, equal intrinsics and a pure -x baseline (within 1e-6).
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -154,6 +156,7 @@ class EurocReader(StereoSource):
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        self._decoder: ThreadPoolExecutor | None = None
         mav0 = find_mav0(self.path)
         if mav0 is None:
             raise RecordingError(self.path, "not a EuRoC folder (no mav0/cam0/data.csv)")
@@ -265,13 +268,20 @@ class EurocReader(StereoSource):
         mask = None if mask_file is None else np.asarray(self._image(mask_file, size) > 127)
         imu = None if self._imu is None else imu_between(
             *self._imu, int(self.t_ns[i - 1]) if i else None, t)
-        return StereoFrame(index=i, t_ns=t, left=self._image(lf, size),
-                           right=self._image(rf, size), imu=imu, gt_mask=mask,
-                           gt_T_world_cam=self._gt[i])
+        # The two PNGs decode at the same time (OpenCV releases the GIL while decoding).
+        if self._decoder is None:
+            self._decoder = ThreadPoolExecutor(1, thread_name_prefix="euroc-decode")
+        right = self._decoder.submit(self._image, rf, size)
+        left = self._image(lf, size)
+        return StereoFrame(index=i, t_ns=t, left=left, right=right.result(), imu=imu,
+                           gt_mask=mask, gt_T_world_cam=self._gt[i])
 
     def __iter__(self) -> Iterator[StereoFrame]:
         for i in range(len(self)):
             yield self[i]
 
     def close(self) -> None:
-        """Nothing is held open between frames."""
+        """Stop the decoding thread (no file is held open between frames); idempotent."""
+        if self._decoder is not None:
+            self._decoder.shutdown(wait=True)
+            self._decoder = None
