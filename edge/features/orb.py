@@ -6,11 +6,11 @@ Per image:
 2. per level, FAST corners (non-max suppressed) over the level's interior (at least ``EDGE_PX``
    = 19 px from the border, so the descriptor patch fits) by ORB-SLAM2's rule: the high
    threshold (20) everywhere, the low one (7) only in ~30 px cells where the high one found
-   nothing. Run as FAST(20) over the level, then FAST(7) over padded rectangles of empty cells;
-   a level whose cells were mostly empty on the last image runs FAST(7) once and drops the weak
-   corners of occupied cells instead (same corners: FAST's score does not depend on the
-   threshold). Weak corners around strong ones (edges, sensor noise) then cost nothing: on a
-   contrasted noisy texture at 1280x720 this halves the extraction;
+   nothing. Run as FAST(20) over the level, then FAST(7) over padded rectangles of empty cells,
+   or, where that was slower on the last images (mostly empty cells), as one FAST(7) pass whose
+   weak corners in occupied cells are dropped (same corners: FAST's score does not depend on
+   the threshold). Weak corners around strong ones (edges, sensor noise) then cost nothing: on
+   a contrasted noisy texture at 1280x720 this halves the extraction;
 3. per level, a quota of keypoints (a geometric series over levels, as ORB-SLAM2 does) spread over
    the cells, round-robin, strongest first (:func:`edge.features.grid.spread_over_grid_groups`,
    all levels in one pass); what a level cannot fill passes on to the next one, so a fine texture
@@ -61,6 +61,10 @@ _SPAN_GAP = 3
 #: A level whose last image had at least this share of empty cells runs FAST once, at the low
 #: threshold (the second pass would cover most of the level again).
 _ONE_PASS_EMPTY = 0.5
+#: Weight of the newest image in a level's running FAST time per way.
+_COST_SMOOTHING = 0.2
+#: Every this many images a level tries the way it does not use (its time may have changed).
+_RETRY_EVERY = 16
 #: Reference image area for the default keypoint count.
 REFERENCE_SIZE = (752, 480)
 #: Keypoints wanted at the reference size (ORB-SLAM2 uses 1200 on EuRoC's 752x480; scaled by area
@@ -142,8 +146,11 @@ class OrbExtractor:
         self._fast_low = cv2.FastFeatureDetector.create(c.fast_low, True)
         #: Candidates and stage times of the last :meth:`extract` (benchmarks, tests).
         self.stats = ExtractStats()
-        #: Per level, the share of empty cells on the last image (chooses how to run FAST).
+        #: Per level, the share of empty cells on the last image (chooses how to run FAST
+        #: until both ways have been timed) and the running CPU ms of each way (one pass?).
         self._empty_share: dict[int, float] = {}
+        self._pass_ms: dict[tuple[int, bool], float] = {}
+        self._images = 0
         self._orb = cv2.ORB.create(
             nfeatures=1, scaleFactor=c.scale_factor, nlevels=1, edgeThreshold=EDGE_PX,
             firstLevel=0, WTA_K=2, patchSize=2 * HALF_PATCH + 1,
@@ -207,6 +214,7 @@ class OrbExtractor:
         """
         c = self.config
         self.stats.strong = self.stats.weak = 0
+        self._images += 1
         kps: list[cv2.KeyPoint] = []
         parts: list[tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]] = []
         levels: list[NDArray[np.int64]] = []
@@ -244,15 +252,19 @@ class OrbExtractor:
           see the pixels they see in one pass. Weak corners in occupied cells (edges, noise
           around strong corners) then cost nothing.
 
-        The two give the same corners; the level uses two passes while its last image had
-        empty cells over less than :data:`_ONE_PASS_EMPTY` of the level.
+        The two give the same corners, so the choice is only about cost: a level takes the way
+        whose running CPU time (:data:`_COST_SMOOTHING`) is lower, the other one every
+        :data:`_RETRY_EVERY` images to keep its time current; until both were timed, one pass
+        when the last image had empty cells over :data:`_ONE_PASS_EMPTY` of the level or more.
         """
         c = self.config
         lh, lw = img.shape
         o = EDGE_PX - _FAST_BORDER
         n_grid = grid.rows * grid.cols
         st = self.stats
-        if self._empty_share.get(lvl, 0.0) >= _ONE_PASS_EMPTY:
+        one_pass = self._choose_one_pass(lvl)
+        t0 = time.thread_time()
+        if one_pass:
             found = list(self._fast_low.detect(img[o : lh - o, o : lw - o]))
             xy = _points(found, o, o)
             resp = _responses(found)
@@ -301,7 +313,21 @@ class OrbExtractor:
                     xy, cell = xy[raster], cell[raster]
             resp = _responses(found)
         self._empty_share[lvl] = 1.0 - float(occupied.mean())
+        ms = (time.thread_time() - t0) * 1e3
+        last = self._pass_ms.get((lvl, one_pass))
+        self._pass_ms[lvl, one_pass] = ms if last is None else (
+            last + _COST_SMOOTHING * (ms - last))
         return found, xy, resp, cell
+
+    def _choose_one_pass(self, lvl: int) -> bool:
+        """Whether level ``lvl`` of this image runs FAST once (see :meth:`_level_candidates`)."""
+        one, two = self._pass_ms.get((lvl, True)), self._pass_ms.get((lvl, False))
+        if one is None or two is None:
+            if (one is None) != (two is None) and self._images % _RETRY_EVERY == 0:
+                return one is None  # time the way not tried yet
+            return self._empty_share.get(lvl, 0.0) >= _ONE_PASS_EMPTY
+        cheaper = one <= two
+        return not cheaper if self._images % _RETRY_EVERY == 0 else cheaper
 
     def _describe(
         self,

@@ -236,7 +236,9 @@ def test_candidates_equal_one_low_threshold_pass_filtered_by_cell(
     img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
     ex = OrbExtractor()
     pyramid = ex.extract(img8)[1]
-    ex._empty_share = dict.fromkeys(range(N_LEVELS), 1.0 if one_pass else 0.0)
+    ex._pass_ms = {(lvl, way): 0.0 if way == one_pass else 1.0
+                   for lvl in range(N_LEVELS) for way in (False, True)}
+    ex._images = 1  # not a retry image: each level takes the "cheaper" way set above
     cand = ex._candidates(pyramid)
     assert cand is not None
     _, xy, resp, level, _ = cand
@@ -245,5 +247,6 @@ def test_candidates_equal_one_low_threshold_pass_filtered_by_cell(
     np.testing.assert_array_equal(level, ref_level)
     np.testing.assert_array_equal(xy, ref_xy)
     np.testing.assert_array_equal(resp, ref_resp)
+    assert all(ex._pass_ms[lvl, not one_pass] == 1.0 for lvl in range(N_LEVELS))  # unused way
     assert ex.stats.candidates == len(resp)
     assert ex.stats.weak == int((resp < 20).sum())
