@@ -31,7 +31,7 @@ from edge.mask.gt import GroundTruthMask
 from edge.mask.writer import MaskWriter
 from edge.publish.cli_args import add_publish_arguments, publisher_from_args
 from edge.record.outlier_log import OutlierLogWriter
-from edge.runtime import EdgeRuntime, FrameResult, RuntimeConfig
+from edge.runtime import READ_AHEAD, EdgeRuntime, FrameResult, RuntimeConfig
 from edge.sources.base import StereoSource
 from edge.sources.camera_args import (
     add_camera_arguments,
@@ -228,7 +228,8 @@ def run(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         try:
             with tqdm(total=total, unit=" frames", mininterval=0.5, file=sys.stderr) as bar:
-                stream = runtime.process_stream(until_stopped(frames, stop))
+                stream = runtime.process_stream(  # a camera: no read-ahead (no stale frames)
+                    until_stopped(frames, stop), READ_AHEAD if args.replay is not None else 0)
                 for count, r in enumerate(stream, start=1):
                     _write_pose(traj, r)
                     for q in (*r.recovered, r):

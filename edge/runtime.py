@@ -161,17 +161,21 @@ class EdgeRuntime:
         """Run one frame through every step; never raises for a frame that cannot be tracked."""
         return self._back(self._front(frame))
 
-    def process_stream(self, frames: Iterable[StereoFrame]) -> Iterator[FrameResult]:
+    def process_stream(
+        self, frames: Iterable[StereoFrame], read_ahead: int = READ_AHEAD
+    ) -> Iterator[FrameResult]:
         """Results of ``frames`` in order, with the front end one frame ahead.
 
         Rectifying, masking, ORB extraction and stereo matching of frame ``k + 1`` run in a
         worker thread while frame ``k`` is tracked (OpenCV releases the GIL), so on two cores
-        the two halves overlap; reading (decoding) runs in a third thread, up to
-        :data:`READ_AHEAD` frames ahead (:func:`edge.sources.prefetch.prefetched`), so the
-        ``read`` stage is the time the front end waited for a frame. Results are exactly those
-        of :meth:`process`.
+        the two halves overlap. With ``read_ahead`` > 0 (recordings), reading (decoding) runs in
+        a third thread, up to ``read_ahead`` frames ahead
+        (:func:`edge.sources.prefetch.prefetched`), and the ``read`` stage is the time the front
+        end waited for a frame; 0 (live cameras: no stale frames queued) reads in the front
+        end's thread. Results are exactly those of :meth:`process`.
         """
-        it = prefetched(frames, READ_AHEAD, name="read")
+        reader = prefetched(frames, read_ahead, name="read") if read_ahead > 0 else None
+        it: Iterator[StereoFrame] = reader if reader is not None else iter(frames)
 
         def read_and_front() -> _Front | None:
             t0 = time.perf_counter()
@@ -193,7 +197,8 @@ class EdgeRuntime:
                     fut = pool.submit(read_and_front)
                     yield self._back(front)
         finally:
-            it.close()  # the worker is done with it: stop the reader thread
+            if reader is not None:
+                reader.close()  # the worker is done with it: stop the reader thread
 
     def _front(self, frame: StereoFrame) -> _Front:
         """rectify -> mask -> extract (+ drop dynamic keypoints) -> stereo match."""

@@ -93,7 +93,10 @@ def test_inline_mapping_gives_the_same_kind_of_result(recording: Path) -> None:
     assert rt.summary()["mapping"]["keyframes"] == rt.summary()["keyframes"]
 
 
-def test_pipelined_stream_gives_exactly_the_results_of_process(recording: Path) -> None:
+@pytest.mark.parametrize("read_ahead", [2, 0])
+def test_pipelined_stream_gives_exactly_the_results_of_process(
+    recording: Path, read_ahead: int
+) -> None:
     def runtime() -> EdgeRuntime:
         src = open_replay(recording)
         return EdgeRuntime(Rectifier(src.calibration, src.rectification), NullMask(),
@@ -102,7 +105,7 @@ def test_pipelined_stream_gives_exactly_the_results_of_process(recording: Path) 
     a, b = runtime(), runtime()
     try:
         one = [a.process(f) for f in open_replay(recording)]
-        two = list(b.process_stream(open_replay(recording)))
+        two = list(b.process_stream(open_replay(recording), read_ahead))
     finally:
         a.close()
         b.close()
