@@ -60,6 +60,8 @@ NOISE_SIGMA = 1.5
 WALL_DISPARITY = 24
 WALL_CONTRAST = 20.0
 WALL_STEP = 3
+#: Frames before the wall's motion starts again (the texture is the same for any ``--frames``).
+WALL_FRAMES = 100
 
 
 @dataclass(frozen=True)
@@ -157,16 +159,17 @@ def one_over_f_texture(height: int, width: int, seed: int = 0) -> NDArray[np.flo
 
 def wall_inputs(preset: str, n: int) -> tuple[Input, Input]:
     """The textured wall at ``preset``'s size, clean and noisy: ``n`` pairs, true disparity
-    :data:`WALL_DISPARITY` px everywhere (right pixel ``u`` sees left pixel ``u + d``)."""
+    :data:`WALL_DISPARITY` px everywhere (right pixel ``u`` sees left pixel ``u + d``); frame
+    ``i`` is frame ``i % WALL_FRAMES``'s view, so the first frames are the same for any ``n``."""
     p = PRESETS[preset]
     d = WALL_DISPARITY
-    tex = one_over_f_texture(p.height, p.width + d + WALL_STEP * n)
+    tex = one_over_f_texture(p.height, p.width + d + WALL_STEP * WALL_FRAMES)
     depth = p.fx * 0.12 / d
     camera = RectifiedCamera(p.width, p.height, p.fx, p.fx, p.cx, p.cy, 0.12)
     inv = np.full((p.height, p.width), 1.0 / depth, np.float32)
     clean, noisy = [], []
     for i in range(n):
-        x = WALL_STEP * i
+        x = WALL_STEP * (i % WALL_FRAMES)
         left, right = tex[:, x : x + p.width], tex[:, x + d : x + d + p.width]
         clean.append((_sensor(left, False, [i, 0]), _sensor(right, False, [i, 1])))
         noisy.append((_sensor(left, True, [i, 0]), _sensor(right, True, [i, 1])))

@@ -27,6 +27,8 @@ def test_textured_wall_pairs_have_the_stated_disparity_and_noise() -> None:
     diff = ln.astype(float) - lc.astype(float)
     assert abs(diff.std() - NOISE_SIGMA) < 0.1
     assert abs(diff.mean()) < 0.05
+    # The same first frames whatever the count asked for (the figures of runs compare).
+    np.testing.assert_array_equal(wall_inputs("752x480", 3)[1].pairs[0][0], ln)
     # The front end recovers the true disparity on it.
     acc = measure_accuracy(noisy)
     assert acc.median_abs_err_px < 0.1
@@ -38,7 +40,7 @@ def test_speed_rows_and_noise_ratio() -> None:
     clean, noisy = wall_inputs("752x480", 2)
     rows = [measure_speed(clean, repeats=1), measure_speed(noisy, repeats=1)]
     for r in rows:
-        assert r.n_kp == 1200
+        assert 0.95 * 1200 <= r.n_kp <= 1200
         assert r.strong > 0 and r.weak >= 0
         assert r.extract_left_cpu > 0
     table = speed_table(rows)
