@@ -10,7 +10,8 @@ of sigma 1.5 grey levels: what a real camera delivers):
   contrast sigma 20, seen at a disparity of 24 px, moving sideways 3 px per frame;
 * the committed 752x480 recording (JPEG-decoded, as ``edge-slam --replay`` sees it), as is.
 
-For each it prints, as a Markdown table, the MEDIAN over frames of:
+All inputs are timed interleaved, frame by frame, so that a change of load during the run
+disturbs them alike. For each it prints, as a Markdown table, the MEDIAN over frames of:
 
 * FAST candidates per image (strong: at the high threshold; weak: at the low threshold, kept in
   cells without a strong one) and keypoints per image;
@@ -178,37 +179,68 @@ def wall_inputs(preset: str, n: int) -> tuple[Input, Input]:
             Input(f"{name} noisy", noisy, camera, [inv] * n))
 
 
-def measure_speed(inp: Input, repeats: int = 2) -> SpeedRow:
-    """Median per-stage costs of the front end over ``inp`` (each pair run ``repeats`` times)."""
-    left_ex, right_ex = OrbExtractor(), OrbExtractor()
-    rows: list[list[float]] = []
-    wall: list[float] = []
-    with StereoFrontend(inp.camera, parallel=True) as frontend:
-        frontend.process(*inp.pairs[0])  # warm-up: thread start, first allocations
-        left_ex.extract(inp.pairs[0][0])
-        right_ex.extract(inp.pairs[0][1])
+class _Timer:
+    """The extractors, front end and samples of one input."""
+
+    def __init__(self, inp: Input) -> None:
+        self.inp = inp
+        self.left_ex, self.right_ex = OrbExtractor(), OrbExtractor()
+        self.frontend = StereoFrontend(inp.camera, parallel=True)
+        self.rows: list[list[float]] = []
+        self.wall: list[float] = []
+        self.frontend.process(*inp.pairs[0])  # warm-up: thread start, first allocations
+        self.left_ex.extract(inp.pairs[0][0])
+        self.right_ex.extract(inp.pairs[0][1])
+
+    def sample(self, i: int) -> None:
+        left, right = self.inp.pairs[i]
+        t0 = time.thread_time()
+        kl, pl = self.left_ex.extract(left)
+        t1 = time.thread_time()
+        kr, pr = self.right_ex.extract(right)
+        t2 = time.thread_time()
+        sk = match_stereo(kl, pl, kr, pr, self.inp.camera)
+        t3 = time.thread_time()
+        st = self.left_ex.stats
+        self.rows.append([st.strong, st.weak, st.pyramid_ms, st.detect_ms, st.select_ms,
+                          st.orient_ms, st.describe_ms, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
+                          (t3 - t2) * 1e3, len(kl), float(sk.matched.mean()) if len(sk) else 0.0])
+        w0 = time.perf_counter()
+        self.frontend.process(left, right)
+        self.wall.append((time.perf_counter() - w0) * 1e3)
+
+    def row(self) -> SpeedRow:
+        med = [statistics.median(r[i] for r in self.rows) for i in range(len(self.rows[0]))]
+        return SpeedRow(self.inp.label, strong=med[0], weak=med[1], pyramid=med[2],
+                        detect=med[3], select=med[4], orient=med[5], describe=med[6],
+                        extract_left_cpu=med[7], extract_right_cpu=med[8], match_cpu=med[9],
+                        frontend_wall=statistics.median(self.wall), n_kp=med[10],
+                        matched=med[11])
+
+
+def measure_speeds(inputs: Sequence[Input], repeats: int = 2) -> list[SpeedRow]:
+    """Median per-stage costs of the front end over each input, one row per input.
+
+    The inputs are measured INTERLEAVED, frame by frame (frame ``i`` of every input, then frame
+    ``i + 1``), each pair ``repeats`` times: a change of the machine's load during the run then
+    disturbs every input alike, and ratios between rows (noisy / clean) stay meaningful.
+    """
+    timers = [_Timer(inp) for inp in inputs]
+    try:
         for _ in range(repeats):
-            for left, right in inp.pairs:
-                t0 = time.thread_time()
-                kl, pl = left_ex.extract(left)
-                t1 = time.thread_time()
-                kr, pr = right_ex.extract(right)
-                t2 = time.thread_time()
-                sk = match_stereo(kl, pl, kr, pr, inp.camera)
-                t3 = time.thread_time()
-                st = left_ex.stats
-                rows.append([st.strong, st.weak, st.pyramid_ms, st.detect_ms, st.select_ms,
-                             st.orient_ms, st.describe_ms, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
-                             (t3 - t2) * 1e3, len(kl),
-                             float(sk.matched.mean()) if len(sk) else 0.0])
-                w0 = time.perf_counter()
-                frontend.process(left, right)
-                wall.append((time.perf_counter() - w0) * 1e3)
-    med = [statistics.median(r[i] for r in rows) for i in range(len(rows[0]))]
-    return SpeedRow(inp.label, strong=med[0], weak=med[1], pyramid=med[2], detect=med[3],
-                    select=med[4], orient=med[5], describe=med[6], extract_left_cpu=med[7],
-                    extract_right_cpu=med[8], match_cpu=med[9],
-                    frontend_wall=statistics.median(wall), n_kp=med[10], matched=med[11])
+            for i in range(max(len(inp.pairs) for inp in inputs)):
+                for t in timers:
+                    if i < len(t.inp.pairs):
+                        t.sample(i)
+        return [t.row() for t in timers]
+    finally:
+        for t in timers:
+            t.frontend.close()
+
+
+def measure_speed(inp: Input, repeats: int = 2) -> SpeedRow:
+    """:func:`measure_speeds` of one input."""
+    return measure_speeds([inp], repeats)[0]
 
 
 def disparity_errors(sk: StereoKeypoints, inv_depth: NDArray[np.float32],
@@ -303,7 +335,7 @@ def run(args: argparse.Namespace, say: Callable[[str], None]) -> None:
     rec = Input(f"{Path(args.recording).name} 752x480 (recording, JPEG)", rec_pairs, rec_cam)
     say(f"cv2 threads: {args.cv_threads}; {args.frames} frames per input; medians; CPU ms "
         "per thread; FAST counts and stage times of the left image\n")
-    rows = [measure_speed(inp) for inp in [*inputs, rec]]
+    rows = measure_speeds([*inputs, rec])
     say(speed_table(rows))
     say("")
     say(noise_table(rows))

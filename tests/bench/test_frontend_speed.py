@@ -9,6 +9,7 @@ from bench.frontend_speed import (
     WALL_DISPARITY,
     measure_accuracy,
     measure_speed,
+    measure_speeds,
     noise_table,
     speed_table,
     wall_inputs,
@@ -38,7 +39,8 @@ def test_textured_wall_pairs_have_the_stated_disparity_and_noise() -> None:
 
 def test_speed_rows_and_noise_ratio() -> None:
     clean, noisy = wall_inputs("752x480", 2)
-    rows = [measure_speed(clean, repeats=1), measure_speed(noisy, repeats=1)]
+    rows = measure_speeds([clean, noisy], repeats=1)
+    assert measure_speed(clean, repeats=1).strong == rows[0].strong  # counts do not vary
     for r in rows:
         assert 0.95 * 1200 <= r.n_kp <= 1200
         assert r.strong > 0 and r.weak >= 0
