@@ -143,7 +143,8 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
         f"{n / elapsed if elapsed > 0 else 0.0:.1f} frames/s",
         f"  tracked    {s['tracked']} / {n} frames ({pct:.1f} %)",
         f"  keyframes  {s['keyframes']}   map points {s['map_points']}   map id {s['map_id']}",
-        "  time per stage (read..match run one frame ahead of tracking, in a worker thread):",
+        "  time per stage (rectify..match run one frame ahead of tracking in a worker thread; "
+        "read = its wait for the reader thread on a replay):",
     ]
     for name, mean in s["stage_ms"].items():
         median = s["stage_ms_median"][name]
