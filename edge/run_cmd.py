@@ -32,7 +32,7 @@ from edge.mask.select import MaskChoice, add_mask_arguments, open_mask
 from edge.mask.writer import MaskWriter
 from edge.publish.cli_args import add_publish_arguments, publisher_from_args
 from edge.record.outlier_log import OutlierLogWriter
-from edge.runtime import EdgeRuntime, FrameResult, RuntimeConfig
+from edge.runtime import READ_AHEAD, EdgeRuntime, FrameResult, RuntimeConfig
 from edge.sources.base import StereoSource
 from edge.sources.camera_args import (
     add_camera_arguments,
@@ -135,9 +135,9 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
     ]
     if mask is not None:
         lines.append(f"  mask       {mask.label}")
-    lines.append("  time per stage (read..match run one frame ahead of tracking, in a worker "
-                 "thread; the mask in its own thread alongside extract, which includes "
-                 "mask_wait):")
+    lines.append("  time per stage (check..match run one frame ahead of tracking, in a worker "
+                 "thread; read = its wait for the reader thread on a replay; the mask in its "
+                 "own thread alongside extract, which includes mask_wait):")
     for name, mean in s["stage_ms"].items():
         median = s["stage_ms_median"][name]
         lines.append(f"    {name:<9} {mean:8.2f} ms/frame (median {median:.2f})")
@@ -266,7 +266,8 @@ def run(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         try:
             with tqdm(total=total, unit=" frames", mininterval=0.5, file=sys.stderr) as bar:
-                stream = runtime.process_stream(until_stopped(frames, stop))
+                stream = runtime.process_stream(  # a camera: no read-ahead (no stale frames)
+                    until_stopped(frames, stop), READ_AHEAD if args.replay is not None else 0)
                 for count, r in enumerate(stream, start=1):
                     _write_pose(traj, r)
                     for q in (*r.recovered, r):

@@ -39,6 +39,7 @@ from edge.slam.monocular import MonocularInitializer
 from edge.slam.stereo_init import StereoInitializer
 from edge.slam.tracking import Tracker
 from edge.slam.tracking_types import Initializer, TrackingConfig, TrackingState
+from edge.sources.prefetch import prefetched
 from edge.types import BoolMask, GrayImage, StereoFrame
 
 log = logging.getLogger(__name__)
@@ -93,6 +94,9 @@ class FrameResult:
     #: first; a trajectory writer emits them before this frame.
     recovered: tuple[FrameResult, ...] = ()
 
+
+#: Frames :meth:`EdgeRuntime.process_stream` reads ahead of the front end.
+READ_AHEAD = 2
 
 #: Per-stage times kept for the medians (the means use running sums): memory stays flat.
 _RECENT_TIMES = 4096
@@ -200,14 +204,21 @@ class EdgeRuntime:
         """Run one frame through every step; never raises for a frame that cannot be tracked."""
         return self._back(self._front(frame))
 
-    def process_stream(self, frames: Iterable[StereoFrame]) -> Iterator[FrameResult]:
+    def process_stream(
+        self, frames: Iterable[StereoFrame], read_ahead: int = READ_AHEAD
+    ) -> Iterator[FrameResult]:
         """Results of ``frames`` in order, with the front end one frame ahead.
 
-        Reading, rectifying, masking, ORB extraction and stereo matching of frame ``k + 1``
-        run in a worker thread while frame ``k`` is tracked (OpenCV releases the GIL), so on two
-        cores the two halves overlap. Results are exactly those of :meth:`process`.
+        Rectifying, masking, ORB extraction and stereo matching of frame ``k + 1`` run in a
+        worker thread while frame ``k`` is tracked (OpenCV releases the GIL), so on two cores
+        the two halves overlap. With ``read_ahead`` > 0 (recordings), reading (decoding) runs in
+        a third thread, up to ``read_ahead`` frames ahead
+        (:func:`edge.sources.prefetch.prefetched`), and the ``read`` stage is the time the front
+        end waited for a frame; 0 (live cameras: no stale frames queued) reads in the front
+        end's thread. Results are exactly those of :meth:`process`.
         """
-        it = iter(frames)
+        reader = prefetched(frames, read_ahead, name="read") if read_ahead > 0 else None
+        it: Iterator[StereoFrame] = reader if reader is not None else iter(frames)
 
         def read_and_front() -> _Front | None:
             t0 = time.perf_counter()
@@ -221,14 +232,18 @@ class EdgeRuntime:
             front.ms = {"read": read_ms, **front.ms}
             return front
 
-        with ThreadPoolExecutor(1, thread_name_prefix="frontend") as pool:
-            fut = pool.submit(read_and_front)
-            while True:
-                front = fut.result()
-                if front is None:
-                    return
+        try:
+            with ThreadPoolExecutor(1, thread_name_prefix="frontend") as pool:
                 fut = pool.submit(read_and_front)
-                yield self._back(front)
+                while True:
+                    front = fut.result()
+                    if front is None:
+                        return
+                    fut = pool.submit(read_and_front)
+                    yield self._back(front)
+        finally:
+            if reader is not None:
+                reader.close()  # the worker is done with it: stop the reader thread
 
     def _front(self, frame: StereoFrame) -> _Front:
         """check -> rectify -> (mask | extract) -> drop dynamic candidates -> stereo match.
