@@ -19,7 +19,10 @@ import yaml
 from bench import metrics
 from bench.report import SequenceInfo
 from edge.errors import InputError, RecordingError
+from edge.sources.euroc import EurocReader
+from edge.sources.replay import replay_kind
 from edge.trajectory import Trajectory, read_tum
+from edge.yaml_errors import yaml_problem
 
 log = logging.getLogger(__name__)
 
@@ -133,8 +136,8 @@ def load_config(
         raise InputError(path, "no such suite config")
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise InputError(path, f"not valid YAML: {str(exc).splitlines()[0]}") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise InputError(path, f"not valid YAML: {yaml_problem(exc)}") from None
     if not isinstance(data, dict):
         raise InputError(path, "must be a YAML mapping with 'methods' and 'sequences'")
     spec = data.get("methods")
@@ -180,7 +183,8 @@ def _read_frame_times(directory: Path) -> np.ndarray:
 
     data = directory / "frames.bin"
     if not data.is_file():
-        raise RecordingError(data, "missing frame data (a sequence is a native recording)")
+        raise RecordingError(data, "missing frame data (a sequence is a native recording or a "
+                             "EuRoC folder)")
     t_ns, _, _ = read_index(directory / "frames.csv", data.stat().st_size)
     if t_ns.size == 0:
         raise RecordingError(directory / "frames.csv", "no frames")
@@ -191,15 +195,26 @@ def load_sequence(directory: Path, max_diff_s: float) -> tuple[SequenceInfo, Tra
     """A sequence's frame times, ground truth and static-camera flag; :class:`EdgeError` if bad."""
     if not directory.is_dir():
         raise RecordingError(directory, "no such sequence directory")
-    t_frames = _read_frame_times(directory)
-    gt = read_tum(directory / "groundtruth.txt")
+    if replay_kind(directory) == "euroc":  # what edge-slam --replay reads, ground truth too
+        reader = EurocReader(directory)
+        t_frames = reader.t_ns.copy()
+        if t_frames.size == 0:
+            raise RecordingError(directory, "no stereo pairs")
+        t_gt, T_gt = reader.ground_truth()
+        if t_gt.size == 0:
+            raise RecordingError(directory, "no ground truth (mav0/state_groundtruth_estimate0/"
+                                 "data.csv missing or outside the frames' time span)")
+        gt = Trajectory.from_matrices(t_gt, T_gt)
+    else:
+        t_frames = _read_frame_times(directory)
+        gt = read_tum(directory / "groundtruth.txt")
     category = None
     meta_path = directory / "recording.yaml"
     if meta_path.is_file():
         try:
             meta = yaml.safe_load(meta_path.read_text(encoding="utf-8")) or {}
-        except yaml.YAMLError:
-            raise RecordingError(meta_path, "not valid YAML") from None
+        except (yaml.YAMLError, UnicodeDecodeError) as exc:
+            raise RecordingError(meta_path, f"not valid YAML: {yaml_problem(exc)}") from None
         scene = (meta.get("metadata") or {}).get("scene") if isinstance(meta, dict) else None
         category = scene.get("category") if isinstance(scene, dict) else None
     gt_len = metrics.path_length(gt.positions)

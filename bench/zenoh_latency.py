@@ -48,7 +48,7 @@ def _subscriber(endpoint: str, out: Path, timeout_s: float) -> int:
             return
         records.setdefault(m.device, []).append((m.seq, time.time_ns() - m.wall_ns))
 
-    with subscribe_poses(on_pose, connect=[endpoint], latest=False):
+    with subscribe_poses(on_pose, connect=[endpoint], history=False):
         print("subscriber ready", flush=True)
         t_end = time.monotonic() + timeout_s
         while not done[0] and time.monotonic() < t_end:

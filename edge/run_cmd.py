@@ -141,7 +141,8 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
         f"{'already rectified' if rectifier.is_identity else 'rectified here'}) with "
         f"{'mono' if mono else 'stereo'} SLAM in {elapsed:.2f} s: "
         f"{n / elapsed if elapsed > 0 else 0.0:.1f} frames/s",
-        f"  tracked    {s['tracked']} / {n} frames ({pct:.1f} %)",
+        f"  tracked    {s['tracked']} / {n} frames ({pct:.1f} %) got a pose (tracked = "
+        f"estimated, not checked; accuracy is the ground-truth ATE)",
         f"  keyframes  {s['keyframes']}   map points {s['map_points']}   map id {s['map_id']}",
         "  time per stage (read..match run one frame ahead of tracking, in a worker thread):",
     ]

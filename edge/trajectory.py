@@ -17,7 +17,8 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
-from edge.errors import TrajectoryError
+from edge.errors import InputError, TrajectoryError
+from edge.output_paths import check_output_file
 from edge.transforms import quat_xyzw_to_rotation, rotation_to_quat_xyzw
 
 
@@ -82,6 +83,9 @@ def read_tum(path: str | Path) -> Trajectory:
     quaternion must be non-zero.
     """
     path = Path(path)
+    if path.is_dir():
+        raise TrajectoryError(path, "is a folder, not a trajectory file (TUM: t tx ty tz qx qy "
+                              "qz qw per line)")
     if not path.is_file():
         raise TrajectoryError(path, "no such trajectory file")
     t_list: list[int] = []
@@ -136,10 +140,19 @@ class TumWriter:
     An interrupted run leaves a valid file holding every pose written so far.
     """
 
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: IO[str] | None = self.path.open("w", encoding="utf-8")
+    def __init__(self, path: str | Path, option: str = "--trajectory") -> None:
+        """Create (truncate) ``path``, and its folder if needed.
+
+        Raises:
+            InputError: one line naming ``option`` (e.g. ``--trajectory``): the path is a
+                folder or cannot be written.
+        """
+        self.path = check_output_file(path, option, make_parents=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh: IO[str] | None = self.path.open("w", encoding="utf-8")
+        except OSError as exc:
+            raise InputError(self.path, f"{option}: cannot write: {exc.strerror}") from None
         self.count = 0
 
     def write(self, t_ns: int, T_world_cam: NDArray[np.float64]) -> None:

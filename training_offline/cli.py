@@ -17,8 +17,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.parse_args(argv)
     print(
-        "edge-train: error: the trainer is not implemented yet (it needs the SLAM's outlier "
-        "log first); nothing was done",
+        "edge-train: error: the trainer is not implemented yet; nothing was done (its input, "
+        "the outlier log, is written by edge-slam --outlier-log FILE)",
         file=sys.stderr,
     )
     return 2

@@ -49,6 +49,7 @@ def write_recording(
         rate_hz=params.rate_hz,
         metadata={"scene": metadata(scene)},
         overwrite=overwrite,
+        overwrite_option="--overwrite",
     ) as writer:
         for frame in renderer.frames(range(n)):
             writer.write(frame)

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from edge.errors import CalibrationError
 from edge.types import CameraIntrinsics, StereoCalibration
+from edge.yaml_errors import yaml_problem
 
 FORMAT = "edge.calibration/1"
 Matrix = NDArray[np.float64]
@@ -134,8 +135,7 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise CalibrationError(path, f"not valid YAML ({first})") from None
+        raise CalibrationError(path, f"not valid YAML: {yaml_problem(exc)}") from None
     if not isinstance(doc, dict):
         raise CalibrationError(path, "expected a YAML mapping at the top level")
     return doc

@@ -1,7 +1,8 @@
 """``--mask DIR``: a folder of PNG masks named ``<t_ns>.png`` (non-zero pixel = dynamic).
 
 Each mask has the size of the left image; 8- or 16-bit, grey or colour (any non-zero channel
-counts as dynamic). Files whose names are not ``<digits>.png`` are ignored.
+counts as dynamic). Files whose names are not ``<digits>.png`` are ignored; the digits may be
+zero-padded (``--save-masks`` writes 19 digits so names sort in time order).
 
 A frame whose mask file is missing is an **error** by default: a silently empty mask would let
 dynamic objects into the map and look like a SLAM failure. Pass ``allow_missing=True`` to treat a

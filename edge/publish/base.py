@@ -45,11 +45,14 @@ class PublishCounters:
 
     ``*_dropped`` counts messages the publisher discarded itself because its queue was full (the
     oldest is dropped first). Messages zenoh drops under congestion (``CongestionControl.DROP``)
-    are invisible here; subscribers see them as gaps in ``seq``.
+    are invisible here; subscribers see them as gaps in ``seq``. ``poses_matched``: poses put
+    while at least one subscriber matched the pose key (the others can still reach a subscriber
+    that links up later, from the publisher's cache).
     """
 
     poses_queued: int = 0
     poses_sent: int = 0
+    poses_matched: int = 0
     poses_dropped: int = 0
     masks_sent: int = 0
     masks_dropped: int = 0

@@ -133,12 +133,40 @@ def build_zenoh_config(
 
 
 def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
-    """``zenoh.open`` with a one-line :class:`ZenohSessionError` instead of a Rust error."""
+    """``zenoh.open`` with a one-line :class:`ZenohSessionError` instead of a Rust error.
+
+    A port already taken (another ``edge-slam`` on this machine listens on 7447 by default)
+    gets advice on what to do instead.
+    """
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
-        raise ZenohSessionError(f"{what}: cannot open the zenoh session: "
-                                f"{clean_zenoh_error(exc)}") from None
+        text = clean_zenoh_error(exc)
+        if "Address already in use" in text or "address in use" in text.lower():
+            text += (". Another process listens there (a second edge-slam on this machine?): "
+                     + _PORT_ADVICE.get(what.split(maxsplit=1)[0], _PORT_ADVICE["publisher"]))
+        raise ZenohSessionError(f"{what}: cannot open the zenoh session: {text}") from None
+
+
+_PORT_ADVICE = {
+    "publisher": ("pass --no-publish, or --zenoh-listen tcp/0.0.0.0:<another port>, or run a "
+                  "zenoh router and --zenoh-connect to it"),
+    "subscriber": "pass --listen with another port, or --connect to the device or a router",
+}
+
+
+def describe_endpoints(conf: zenoh.Config) -> str:
+    """``"connect tcp/a:1"`` (or ``"listen tcp/0.0.0.0:7447"`` when nothing is connected to):
+    the endpoints a config names explicitly, for messages; "" when it names none."""
+    for key in ("connect", "listen"):
+        try:
+            raw = json.loads(conf.get_json(f"{key}/endpoints"))
+        except (zenoh.ZError, ValueError):
+            continue
+        # zenoh's own defaults are a per-mode mapping; only an explicit list is worth naming
+        if isinstance(raw, list) and raw:
+            return f"{key} {', '.join(str(e) for e in raw)}"
+    return ""
 
 
 def close_session(session: zenoh.Session, what: str) -> None:

@@ -5,7 +5,12 @@
 Prints one line per pose (``pose cam0 #12 t=1.234567890 ok map=0 p=[...] q=[...]``), one per
 status message and one when a device appears or disappears; at the end a summary line and,
 with ``--plot``, a top-down picture of each device's trajectory. Stops after ``--count`` poses,
-after ``--timeout`` seconds, or on Ctrl-C. Exit status 0; 1 if ``--count`` was not reached.
+after ``--timeout`` seconds, or on Ctrl-C. Exit status 0; 1 if ``--count`` was not reached or no
+zenoh peer or router was ever reached (said in one line). ``--plot`` is checked (matplotlib
+installed, the path writable) before the session opens.
+
+The summary counts ``missed`` honestly: per device, every seq up to the highest received that
+never arrived, including those before the first one received (a device starts at seq 0).
 """
 
 from __future__ import annotations
@@ -18,9 +23,9 @@ import time
 from typing import Any
 
 from edge.cli_util import run_with_error_boundary, setup_logging
-from edge.publish.config import MODES, build_zenoh_config
+from edge.publish.config import DEFAULT_LISTENER_CONNECT, MODES, build_zenoh_config
 from edge.publish.messages import MessageError, PoseMessage, StatusMessage
-from edge.publish.plot import write_topdown_plot
+from edge.publish.plot import check_plot_path, write_topdown_plot
 from edge.publish.subscribe import Subscription
 
 
@@ -63,7 +68,20 @@ def format_status(m: StatusMessage) -> str:
             f"{m.publish_dropped} msgs, model {m.model_id or '-'}, up {m.uptime_s:.0f} s")
 
 
+def format_summary(n_poses: int, sub: Subscription) -> str:
+    """The last line: what arrived and what did not."""
+    c = sub.counters
+    line = (f"received {n_poses} poses from {len(c.last_seq)} device(s); missed {c.missed} "
+            f"({c.missed_before_first} before the first received, the rest in seq gaps), "
+            f"{c.bad} undecodable, {c.restarts} restarts")
+    if c.duplicates:
+        line += f", {c.duplicates} duplicates dropped"
+    return line
+
+
 def _listen(args: argparse.Namespace) -> int:
+    if args.plot:
+        check_plot_path(args.plot)
     conf = build_zenoh_config(connect=args.connect, listen=args.listen,
                               config_file=args.zenoh_config, mode=args.mode, role="listener")
     events: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=100_000)
@@ -81,6 +99,7 @@ def _listen(args: argparse.Namespace) -> int:
                        on_error=lambda e: put("error", e))
     try:
         while args.count is None or n_poses < args.count:
+            sub.peers_reached()
             wait = 0.2 if deadline is None else min(0.2, deadline - time.monotonic())
             if wait <= 0:
                 break
@@ -104,12 +123,17 @@ def _listen(args: argparse.Namespace) -> int:
                 print(line, flush=True)
     finally:
         sub.close()
-        c = sub.counters
-        print(f"received {n_poses} poses from {len(c.last_seq)} device(s); missed {c.missed} "
-              f"(seq gaps), {c.bad} undecodable, {c.restarts} restarts", flush=True)
+        print(format_summary(n_poses, sub), flush=True)
+        reached = sub.peers_reached()
+        if not reached:
+            where = ", ".join(args.connect + args.listen) or DEFAULT_LISTENER_CONNECT
+            print(f"edge-slam listen: no zenoh peer or router was reached ({where}): is the "
+                  f"device or router running there?", file=sys.stderr, flush=True)
         if args.plot:
             out = write_topdown_plot(tracks, args.plot)
             print(f"wrote {out}", flush=True)
+    if not reached:
+        return 1
     return 1 if args.count is not None and n_poses < args.count else 0
 
 

@@ -7,6 +7,21 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from edge.errors import InputError
+from edge.output_paths import check_output_file
+
+
+def check_plot_path(path: str | Path) -> Path:
+    """Fail now, in one line, if ``--plot PATH`` could not be written at the end.
+
+    Raises InputError: matplotlib is not installed (the base install has none), or the path is
+    a folder, its folder does not exist or is not writable.
+    """
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise InputError(None, "--plot needs matplotlib, which is not installed: pip install "
+                               "'edge-slam[bench]' (or pip install matplotlib)") from None
+    return check_output_file(path, "--plot")
 
 
 def write_topdown_plot(
@@ -16,16 +31,14 @@ def write_topdown_plot(
 
     The world frame is the first camera frame (x right, y down, z forward), so the x-z plane is
     the ground seen from above. Written to a temporary file and renamed, so an interrupted run
-    never leaves half a picture. Raises InputError if the folder does not exist.
+    never leaves half a picture. Raises InputError as :func:`check_plot_path` does.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(path)
-    if not out.parent.is_dir():
-        raise InputError(out, "folder for the plot does not exist")
+    out = check_plot_path(path)
     fig, ax = plt.subplots(figsize=(6, 6), dpi=100)
     for device, pts in sorted(tracks.items()):
         if not pts:

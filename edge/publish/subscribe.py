@@ -5,10 +5,18 @@
 ...     time.sleep(10)
 >>> latest_pose("cam0", connect=["tcp/192.168.1.20:7447"])   # PoseMessage or None
 
-Callbacks run on a zenoh thread: keep them short (hand work to a queue). A late joiner gets each
-device's latest pose at once (a query to the device's queryable) and then the live stream; the
-query answer is delivered only if no live pose from that device came first. ``seq`` gaps are
-counted per device as ``missed``; a ``seq`` that goes backwards means the device restarted.
+Callbacks run on a zenoh thread: keep them short (hand work to a queue).
+
+Nothing lost at the start: the subscriber is a zenoh-ext *advanced subscriber*. A device's pose
+publisher keeps its last poses in a cache (:data:`edge.publish.zenoh_pub.POSE_CACHE`); when the
+subscriber detects the publisher (also one that appears later, ``detect_late_publishers``) it
+fetches that history first and then the live stream, in order; heartbeats let it recover poses
+lost in transit. So a listener started before the device receives every pose from seq 0, and
+one started late receives the cached ones first.
+
+Honest counting: ``missed`` is, per device, the number of seqs up to the highest received that
+never arrived, counting the ones *before the first received* (a device's first seq is 0). A
+``seq`` that goes backwards means the device restarted; the earlier run's count is kept.
 """
 
 from __future__ import annotations
@@ -16,12 +24,14 @@ from __future__ import annotations
 import contextlib
 import logging
 import threading
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import zenoh
+from zenoh import ext
 
 from edge.publish.config import build_zenoh_config, close_session, open_session
 from edge.publish.messages import (
@@ -40,20 +50,79 @@ from edge.publish.messages import (
 log = logging.getLogger(__name__)
 
 
+_REORDER_WINDOW = 64
+
+#: Poses a subscriber asks each publisher's cache for when it detects it (its history).
+HISTORY_SAMPLES = 4096
+
+
 @dataclass
 class SubscriptionCounters:
-    """What arrived: ``poses`` delivered, ``missed`` (seq gaps), ``bad`` (undecodable)."""
+    """What arrived, per subscription.
+
+    ``poses`` delivered; ``missed``: seqs never received up to the highest one seen, including
+    the ones before the first received (``missed_before_first`` of them), summed over devices
+    and device restarts; ``duplicates`` (a seq delivered twice, dropped); ``bad`` (undecodable);
+    ``restarts`` (seq went backwards); ``zenoh_misses``: gaps zenoh's own sample-miss detection
+    reported (samples it could not recover).
+    """
 
     poses: int = 0
     status: int = 0
-    missed: int = 0
+    missed_closed: int = 0
+    missed_before_first: int = 0
+    duplicates: int = 0
     bad: int = 0
     restarts: int = 0
+    zenoh_misses: int = 0
     last_seq: dict[str, int] = field(default_factory=dict)
+    received_in_run: dict[str, int] = field(default_factory=dict)
+    _recent: dict[str, deque[int]] = field(default_factory=dict, repr=False)
+
+    @property
+    def missed(self) -> int:
+        """Seqs never received: ``sum(last + 1 - received)`` over devices and restarts."""
+        live = sum(last + 1 - self.received_in_run.get(dev, 0)
+                   for dev, last in self.last_seq.items())
+        return self.missed_closed + live
+
+    def count(self, device: str, seq: int) -> bool:
+        """Record the arrival of ``seq`` from ``device``; False for a duplicate (drop it).
+
+        A seq a little behind the highest (within :data:`_REORDER_WINDOW`) that was not seen yet
+        is a late arrival and fills its gap; one further behind means the device restarted.
+        """
+        last = self.last_seq.get(device)
+        recent = self._recent.setdefault(device, deque(maxlen=_REORDER_WINDOW))
+        if last is None:
+            self.missed_before_first += seq
+        elif seq in recent:
+            self.duplicates += 1
+            return False
+        elif seq < last and last - seq < _REORDER_WINDOW:
+            recent.append(seq)
+            self.received_in_run[device] += 1
+            self.poses += 1
+            return True
+        elif seq < last:
+            self.restarts += 1
+            self.missed_closed += last + 1 - self.received_in_run.get(device, 0)
+            self.received_in_run[device] = 0
+            self.missed_before_first += seq
+            recent.clear()
+        recent.append(seq)
+        self.last_seq[device] = seq
+        self.received_in_run[device] = self.received_in_run.get(device, 0) + 1
+        self.poses += 1
+        return True
 
 
 class Subscription:
-    """Live pose (and optionally status / presence) stream; :meth:`close` ends it."""
+    """Live pose (and optionally status / presence) stream; :meth:`close` ends it.
+
+    ``history``: first fetch what each device's pose cache holds (up to
+    :data:`HISTORY_SAMPLES`), also from devices that appear later; False: live poses only.
+    """
 
     def __init__(
         self,
@@ -65,8 +134,7 @@ class Subscription:
         on_status: Callable[[StatusMessage], None] | None = None,
         on_presence: Callable[[str, bool], None] | None = None,
         on_error: Callable[[MessageError], None] | None = None,
-        latest: bool = True,
-        query_timeout_s: float = 2.0,
+        history: bool = True,
     ) -> None:
         chunk = "*" if device == "all" else check_device_id(device, "--device")
         self.counters = SubscriptionCounters()
@@ -76,17 +144,30 @@ class Subscription:
         self._owns = session is None
         self._session = session if session is not None else open_session(
             conf if conf is not None else build_zenoh_config(role="listener"), "subscriber")
-        self._subs: list[Any] = [self._session.declare_subscriber(pose_key(chunk), self._pose)]
+        self._peers_seen = False
+        hist = (ext.HistoryConfig(detect_late_publishers=True, max_samples=HISTORY_SAMPLES)
+                if history else None)
+        pose_sub = ext.declare_advanced_subscriber(
+            self._session, pose_key(chunk), self._pose, history=hist,
+            recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+            subscriber_detection=True)
+        self._subs: list[Any] = [pose_sub, pose_sub.sample_miss_listener(self._miss)]
         if on_status is not None:
             self._subs.append(self._session.declare_subscriber(status_key(chunk), self._status))
         if on_presence is not None:
             self._subs.append(self._session.liveliness().declare_subscriber(
                 liveliness_key(chunk), self._presence, history=True))
-        if latest:
-            self._session.get(pose_key(chunk), self._reply, timeout=query_timeout_s)
+
+    def peers_reached(self) -> bool:
+        """Whether this session is (or was, at any earlier call) linked to a peer or router."""
+        if not self._peers_seen:
+            info = self._session.info
+            self._peers_seen = bool(list(info.peers_zid()) or list(info.routers_zid()))
+        return self._peers_seen
 
     def close(self) -> None:
-        for sub in self._subs:
+        self.peers_reached()
+        for sub in reversed(self._subs):
             with contextlib.suppress(zenoh.ZError):
                 sub.undeclare()
         self._subs = []
@@ -106,29 +187,13 @@ class Subscription:
         if msg is None:
             return
         with self._lock:
-            last = self.counters.last_seq.get(msg.device)
-            if last is not None:
-                if msg.seq > last + 1:
-                    self.counters.missed += msg.seq - last - 1
-                elif msg.seq <= last:
-                    self.counters.restarts += 1
-            self.counters.last_seq[msg.device] = msg.seq
-            self.counters.poses += 1
-        self._on_pose(msg)
+            fresh = self.counters.count(msg.device, msg.seq)
+        if fresh:
+            self._on_pose(msg)
 
-    def _reply(self, reply: zenoh.Reply) -> None:
-        sample = reply.ok
-        if sample is None:
-            return
-        msg = self._decode(sample, decode_pose)
-        if msg is None:
-            return
+    def _miss(self, miss: ext.Miss) -> None:
         with self._lock:
-            if msg.device in self.counters.last_seq:
-                return  # the live stream got there first
-            self.counters.last_seq[msg.device] = msg.seq
-            self.counters.poses += 1
-        self._on_pose(msg)
+            self.counters.zenoh_misses += int(miss.nb)
 
     def _status(self, sample: zenoh.Sample) -> None:
         msg = self._decode(sample, decode_status)
@@ -170,7 +235,8 @@ def subscribe_poses(
     """Call ``callback(PoseMessage)`` for every pose of ``device`` (or of every device).
 
     Connection options as for ``edge-slam listen``; other keyword arguments go to
-    :class:`Subscription` (``on_status``, ``on_presence``, ``on_error``, ``latest``, ``session``).
+    :class:`Subscription` (``on_status``, ``on_presence``, ``on_error``, ``history``,
+    ``session``).
     """
     conf = None
     if "session" not in kwargs:

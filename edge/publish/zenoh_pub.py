@@ -6,8 +6,19 @@ entry is dropped and counted (:class:`PublishCounters`). All zenoh publishers us
 ``CongestionControl.DROP``: a slow or stalled subscriber, or a dead router, costs messages, never
 time on the tracking thread. The session reconnects by itself (see :mod:`edge.publish.config`).
 
-Late joiners: queryables on ``edge/<id>/pose`` and ``edge/<id>/status`` answer a ``get`` with the
-latest message at once. Presence: the liveliness token ``edge/<id>`` lives as long as the session.
+Nothing lost at the start: the pose publisher is a zenoh-ext *advanced publisher* that keeps its
+last :data:`POSE_CACHE` poses, announces itself (publisher detection) and sends a heartbeat with
+its last sequence number. A subscriber (:mod:`edge.publish.subscribe`) that links up later, for
+example a listener still retrying its connection when the replay starts, fetches the cache first,
+so it gets every pose from seq 0 as long as it connects within the cache's span.
+
+Late joiners that only want the newest value: queryables on ``edge/<id>/pose`` and
+``edge/<id>/status`` answer a ``get`` with the latest message at once. Presence: the liveliness
+token ``edge/<id>`` lives as long as the session.
+
+Who received it: the publisher watches whether any subscriber matches its pose key and whether
+any zenoh peer or router is linked at all; :meth:`ZenohPublisher.delivery_line` says so at the
+end (and a warning says so a few seconds in when nothing has been reached yet).
 """
 
 from __future__ import annotations
@@ -21,9 +32,15 @@ from typing import Any
 import numpy as np
 import zenoh
 from numpy.typing import NDArray
+from zenoh import ext
 
 from edge.publish.base import PublishCounters
-from edge.publish.config import clean_zenoh_error, close_session, open_session
+from edge.publish.config import (
+    clean_zenoh_error,
+    close_session,
+    describe_endpoints,
+    open_session,
+)
 from edge.publish.messages import (
     TRACKING_STATES,
     MaskMessage,
@@ -43,6 +60,13 @@ from edge.publish.ros2 import Ros2PosePublisher
 
 log = logging.getLogger(__name__)
 
+#: Poses the advanced publisher keeps for subscribers that link up late (about 34 s at 30 Hz).
+POSE_CACHE = 1024
+#: Seconds between heartbeats (lets subscribers detect and recover a lost last pose).
+HEARTBEAT_S = 0.5
+#: Seconds after opening before warning that no peer or router has been reached.
+REACH_WARN_S = 3.0
+
 _JSON = zenoh.Encoding.APPLICATION_JSON
 _DROP = zenoh.CongestionControl.DROP
 
@@ -52,7 +76,8 @@ class ZenohPublisher:
 
     ``pose_queue`` / ``mask_queue`` bound the hand-over queues (oldest dropped first).
     ``ros2_domain`` not None also publishes geometry_msgs/PoseStamped for rmw_zenoh.
-    ``owns_session``: close the session in :meth:`close`.
+    ``owns_session``: close the session in :meth:`close`. ``endpoints``: how the session was
+    told to reach others (for the "nobody reached" message), e.g. ``"connect tcp/10.0.0.2:7447"``.
     """
 
     def __init__(
@@ -66,6 +91,7 @@ class ZenohPublisher:
         ros2_domain: int | None = None,
         ros2_topic: str | None = None,
         owns_session: bool = True,
+        endpoints: str = "",
     ) -> None:
         self.device_id = check_device_id(device_id)
         self.counters = PublishCounters()
@@ -89,10 +115,25 @@ class ZenohPublisher:
         self._stopping = False
         self._closed = False
         self._warned = False
+        self._endpoints = endpoints
+        self._reached = False
+        self._reach_warned = False
+        self._matched = False
 
-        self._pose_pub = session.declare_publisher(
-            pose_key(device_id), encoding=_JSON, congestion_control=_DROP,
-            priority=zenoh.Priority.DATA_HIGH, express=True)
+        self._pose_pub = ext.declare_advanced_publisher(
+            session, pose_key(device_id), encoding=_JSON, congestion_control=_DROP,
+            priority=zenoh.Priority.DATA_HIGH, express=True,
+            cache=ext.CacheConfig(POSE_CACHE),
+            sample_miss_detection=ext.MissDetectionConfig(heartbeat=HEARTBEAT_S,
+                                                          sporadic_heartbeat=None),
+            publisher_detection=True)
+        # The advanced publisher has no matching status: a plain publisher on the same key,
+        # never put on, tells whether any subscriber matches.
+        self._match_probe = session.declare_publisher(pose_key(device_id))
+        self._match_listener = self._match_probe.declare_matching_listener(self._on_matching)
+        # (the stub says bool; zenoh 1.10 returns a MatchingStatus: read either)
+        status = self._match_probe.matching_status
+        self._matched = bool(getattr(status, "matching", status))
         self._status_pub = session.declare_publisher(
             status_key(device_id), encoding=_JSON, congestion_control=_DROP)
         self._mask_pub = session.declare_publisher(
@@ -116,7 +157,9 @@ class ZenohPublisher:
         """Open a session from ``conf`` (see :func:`build_zenoh_config`) and publish on it."""
         session = open_session(conf, f"publisher {device_id}")
         try:
-            return cls(session, device_id, owns_session=True, **kwargs)
+            return cls(session, device_id, owns_session=True,
+                       endpoints=kwargs.pop("endpoints", None) or describe_endpoints(conf),
+                       **kwargs)
         except BaseException:
             close_session(session, f"publisher {device_id}")
             raise
@@ -181,22 +224,57 @@ class ZenohPublisher:
         self._thread.join(timeout=2.0)
         if self._thread.is_alive():
             log.warning("publisher %s: background sender did not stop in 2 s", self.device_id)
+        self._check_reach()
         try:
             if self._ros2 is not None:
                 self._ros2.close()
             self._token.undeclare()
+            self._match_listener.undeclare()
             for q in self._queryables:
                 q.undeclare()
-            for p in (self._pose_pub, self._status_pub, self._mask_pub):
+            for p in (self._pose_pub, self._match_probe, self._status_pub, self._mask_pub):
                 p.undeclare()
         except zenoh.ZError as exc:
             log.warning("publisher %s: undeclare: %s", self.device_id, clean_zenoh_error(exc))
         if self._owns_session:
             close_session(self._session, f"publisher {self.device_id}")
+        (log.info if self._reached else log.warning)("%s", self.delivery_line())
+
+    def delivery_line(self) -> str:
+        """One line: what was published and whether anyone could have received it."""
         c = self.counters
-        log.info("publisher %s closed: %d poses sent, %d dropped in queue; %d masks sent, %d "
-                 "dropped; %d send errors", self.device_id, c.poses_sent, c.poses_dropped,
-                 c.masks_sent, c.masks_dropped, c.send_errors)
+        head = f"publisher {self.device_id}: {c.poses_sent} poses published"
+        tail = (f"{c.poses_dropped} dropped in queue; {c.masks_sent} masks, {c.masks_dropped} "
+                f"dropped; {c.send_errors} send errors")
+        if not self._reached:
+            where = f" ({self._endpoints})" if self._endpoints else ""
+            return (f"{head} but no zenoh peer or router was reached{where}: nobody received "
+                    f"them; {tail}")
+        if c.poses_matched == 0:
+            return (f"{head}; peers were reached but no subscriber to edge/{self.device_id}/pose "
+                    f"was matched (a subscriber that links up later gets the last {POSE_CACHE} "
+                    f"from the cache); {tail}")
+        return (f"{head}, {c.poses_matched} of them while a subscriber was matched (the others "
+                f"wait in the last-{POSE_CACHE} cache for late subscribers); {tail}")
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        self._matched = bool(status.matching)
+
+    def _check_reach(self) -> None:
+        """Update whether a peer or router is (or was) linked; warn once if none after a while."""
+        try:
+            if not self._reached:
+                info = self._session.info
+                self._reached = bool(list(info.peers_zid()) or list(info.routers_zid()))
+        except zenoh.ZError:
+            return
+        if (not self._reached and not self._reach_warned
+                and time.monotonic() - self._t0 > REACH_WARN_S):
+            self._reach_warned = True
+            where = f" at {self._endpoints}" if self._endpoints else ""
+            log.warning("publisher %s: no zenoh peer or router reached%s after %.0f s; still "
+                        "trying in the background (is the router or listener running?)",
+                        self.device_id, where, REACH_WARN_S)
 
     def __enter__(self) -> ZenohPublisher:
         return self
@@ -207,9 +285,13 @@ class ZenohPublisher:
     # --- background sender --------------------------------------------------------------------
 
     def _run(self) -> None:
+        last_check = -float("inf")
         while True:
             self._wake.wait(0.5)
             self._wake.clear()
+            if time.monotonic() - last_check >= 0.25:
+                last_check = time.monotonic()
+                self._check_reach()
             while True:
                 item: Any
                 with self._lock:
@@ -235,6 +317,8 @@ class ZenohPublisher:
                 self._pose_pub.put(payload)
                 self._latest_pose = payload
                 self.counters.poses_sent += 1
+                if self._matched:
+                    self.counters.poses_matched += 1
                 if self._ros2 is not None and T is not None:
                     self._ros2.publish(t_ns, T, wall_ns)
                     self.counters.ros2_sent += 1

@@ -47,7 +47,7 @@ def write_euroc(path: str | Path, frames: Iterable[StereoFrame], calibration: St
     """
     mav0 = Path(path) / "mav0"
     if mav0.exists() and not overwrite:
-        raise RecordingError(mav0, "already exists; choose another folder or allow overwriting")
+        raise RecordingError(mav0, "already exists; choose another folder or delete it first")
     T_BS0 = calibration.T_body_left if calibration.T_body_left is not None else np.eye(4)
     T_BS1 = T_BS0 @ invert_T(calibration.T_right_left)
     files: dict[str, Any] = {}

@@ -13,6 +13,7 @@ passed in ``metadata``, insertion-ordered keys, ``repr``-exact floats).
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
@@ -77,13 +78,15 @@ class RecordingWriter:
     ``rate_hz`` (nominal frame rate) and ``metadata`` (any YAML-safe mapping, e.g. the scene
     parameters and seed) go into ``recording.yaml``. ``rectification`` stores a camera's own
     rectification in ``calibration.yaml`` (else readers compute it with ``cv2.stereoRectify``).
-    A folder that already holds a recording is refused unless ``overwrite``.
+    A folder that already holds a recording is refused unless ``overwrite``; the message names
+    ``overwrite_option`` (e.g. ``--overwrite``) when the calling tool has one.
     """
 
     def __init__(self, path: Path, calibration: StereoCalibration, *, encoding: str = "jpeg",
                  jpeg_quality: int = 90, rate_hz: float | None = None,
                  metadata: dict[str, Any] | None = None, overwrite: bool = False,
-                 rectification: StereoRectification | None = None) -> None:
+                 rectification: StereoRectification | None = None,
+                 overwrite_option: str | None = None) -> None:
         self.path = Path(path)
         if encoding not in ENCODINGS:
             raise RecordingError(self.path, f"unknown frame encoding {encoding!r}; "
@@ -92,7 +95,7 @@ class RecordingWriter:
             raise RecordingError(self.path, f"jpeg quality must be 1..100, got {jpeg_quality}")
         if rate_hz is not None and not rate_hz > 0:
             raise RecordingError(self.path, f"rate must be positive, got {rate_hz}")
-        self._prepare_folder(overwrite)
+        self._prepare_folder(overwrite, overwrite_option)
         self.calibration = calibration
         self.encoding = encoding
         self.jpeg_quality = int(jpeg_quality)
@@ -114,16 +117,24 @@ class RecordingWriter:
         self._last_imu_t: int | None = None
         self.frames_written = 0
 
-    def _prepare_folder(self, overwrite: bool) -> None:
+    def _prepare_folder(self, overwrite: bool, overwrite_option: str | None) -> None:
         if self.path.exists() and not self.path.is_dir():
             raise RecordingError(self.path, "exists and is not a folder")
         present = [n for n in RECORDING_FILES if (self.path / n).exists()]
         if present and not overwrite:
-            raise RecordingError(self.path, "already holds a recording; choose another folder "
-                                 "or allow overwriting")
-        for name in present:
-            (self.path / name).unlink()
-        self.path.mkdir(parents=True, exist_ok=True)
+            how = (f"pass {overwrite_option} to replace it" if overwrite_option else
+                   "delete it first to record over it")
+            raise RecordingError(self.path, f"already holds a recording; choose another folder "
+                                 f"or {how}")
+        try:
+            for name in present:
+                (self.path / name).unlink()
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RecordingError(self.path, f"cannot write the recording folder: "
+                                 f"{exc.strerror}") from None
+        if not os.access(self.path, os.W_OK | os.X_OK):
+            raise RecordingError(self.path, "the recording folder is not writable")
 
     def write(self, frame: StereoFrame) -> None:
         """Append ``frame`` with its ``imu``, ``gt_T_world_cam`` and ``gt_mask`` when present.
@@ -145,7 +156,7 @@ class RecordingWriter:
             self._write_imu(frame.imu)
         if frame.gt_T_world_cam is not None:
             if self._gt is None:
-                self._gt = TumWriter(self.path / "groundtruth.txt")
+                self._gt = TumWriter(self.path / "groundtruth.txt", "--record")
             self._gt.write(t_ns, np.asarray(frame.gt_T_world_cam, dtype=np.float64))
         if frame.gt_mask is not None:
             if frame.gt_mask.shape != size:

@@ -38,6 +38,7 @@ from edge.sources.base import StereoSource
 from edge.sources.recording import imu_between
 from edge.transforms import invert_T, make_T, quat_xyzw_to_rotation
 from edge.types import CameraIntrinsics, StereoCalibration, StereoFrame
+from edge.yaml_errors import yaml_problem
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +96,8 @@ def load_sensor_yaml(path: Path) -> tuple[CameraIntrinsics, NDArray[np.float64]]
     if not path.is_file():
         raise RecordingError(path, "missing sensor.yaml")
     text = path.read_text(encoding="utf-8", errors="replace")
-    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("%YAML"))
+    # the %YAML directive is blanked, not dropped, so error line numbers stay the file's
+    text = "\n".join("" if ln.startswith("%YAML") else ln for ln in text.splitlines())
     try:
         doc = yaml.safe_load(text)
         res = [int(v) for v in doc["resolution"]]
@@ -104,8 +106,8 @@ def load_sensor_yaml(path: Path) -> tuple[CameraIntrinsics, NDArray[np.float64]]
         tbs = doc["T_BS"]
         T = np.asarray([float(v) for v in tbs["data"]], dtype=np.float64).reshape(
             int(tbs["rows"]), int(tbs["cols"]))
-    except yaml.YAMLError:
-        raise RecordingError(path, "not valid YAML") from None
+    except yaml.YAMLError as exc:
+        raise RecordingError(path, f"not valid YAML: {yaml_problem(exc)}") from None
     except KeyError as exc:
         raise RecordingError(path, f"missing key {exc}") from None
     except (TypeError, ValueError):
@@ -241,6 +243,13 @@ class EurocReader(StereoSource):
     @property
     def rectification(self) -> StereoRectification | None:
         return None
+
+    def ground_truth(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """``(t_ns (m,), T_world_cam (m, 4, 4))`` at the frames that have a ground-truth pose
+        (the left camera's, interpolated as ``reader[i].gt_T_world_cam``); no image is read."""
+        keep = [i for i, T in enumerate(self._gt) if T is not None]
+        T = np.asarray([self._gt[i] for i in keep], dtype=np.float64).reshape(-1, 4, 4)
+        return self.t_ns[keep].copy(), T
 
     def __len__(self) -> int:
         return len(self._pairs)

@@ -38,6 +38,7 @@ from edge.record.writer import FORMAT, IMU_HEADER, INDEX_HEADER
 from edge.sources.base import StereoSource
 from edge.trajectory import read_tum
 from edge.types import StereoCalibration, StereoFrame
+from edge.yaml_errors import yaml_problem
 
 log = logging.getLogger(__name__)
 
@@ -186,8 +187,8 @@ class RecordingReader(StereoSource):
             raise RecordingError(path, "missing recording.yaml (is this a native recording?)")
         try:
             doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (yaml.YAMLError, UnicodeDecodeError):
-            raise RecordingError(path, "not valid YAML") from None
+        except (yaml.YAMLError, UnicodeDecodeError) as exc:
+            raise RecordingError(path, f"not valid YAML: {yaml_problem(exc)}") from None
         if not isinstance(doc, dict):
             raise RecordingError(path, "expected a YAML mapping")
         if doc.get("format") != FORMAT:
@@ -221,15 +222,20 @@ class RecordingReader(StereoSource):
         t, self._mask_offsets, self._mask_sizes = read_index(self.path / "masks.csv",
                                                              self._masks.size)
         where = np.searchsorted(self.t_ns, t)
+        after_last: list[int] = []
         for r, (ti, w) in enumerate(zip(t, where, strict=True)):
             if w < len(self.t_ns) and self.t_ns[w] == ti:
                 rows[w] = r
             elif len(self.t_ns) == 0 or ti > self.t_ns[-1]:
-                log.warning("%s: dropping mask row %d after the last frame (interrupted "
-                            "recording?)", self.path / "masks.csv", r + 2)
+                after_last.append(r + 2)
             else:
                 raise RecordingError(self.path / "masks.csv",
                                      f"row {r + 2}: t_ns {ti} matches no frame in frames.csv")
+        if after_last:  # said once, with the count (an interrupted recording)
+            span = (f"row {after_last[0]}" if len(after_last) == 1 else
+                    f"rows {after_last[0]}..{after_last[-1]}")
+            log.warning("%s: dropping %d mask row(s) (%s) after the last frame (interrupted "
+                        "recording?)", self.path / "masks.csv", len(after_last), span)
         return rows
 
     def _read_groundtruth(self) -> dict[int, NDArray[np.float64]]:

@@ -30,9 +30,10 @@ def test_writes_trajectory_outlier_log_masks_and_a_summary(
     est = read_tum(traj)
     assert est.t_ns.tolist() == t_in  # every frame tracked, input timestamps exactly
     assert [f.t_ns for f in OutlierLogReader(log)] == t_in
-    assert sorted(p.name for p in masks.iterdir()) == sorted(f"{t}.png" for t in t_in)
+    assert sorted(p.name for p in masks.iterdir()) == sorted(f"{t:019d}.png" for t in t_in)
     out = capsys.readouterr().out
     assert f"tracked    {len(t_in)} / {len(t_in)} frames (100.0 %)" in out
+    assert "tracked = estimated, not checked" in out  # "tracked" is not "correct"
     for word in ("frames/s", "keyframes", "map points", "extract", "track", "read",
                  "ground truth: ATE"):
         assert word in out

@@ -12,3 +12,4 @@ def test_edge_train_refuses_honestly(capsys: pytest.CaptureFixture[str]) -> None
     err = capsys.readouterr().err
     assert "not implemented yet" in err
     assert err.count("\n") == 1
+    assert "edge-slam --outlier-log" in err  # the log it needs exists: says where it comes from

@@ -58,15 +58,36 @@ def test_written_masks_read_back_identically(tmp_path: Path) -> None:
     masks = {1_000_000_123: _mask(2), 2_000_000_456: _mask(3)}
     for t, m in masks.items():
         path = writer.write(t, m, (H, W))
-        assert path.name == f"{t}.png"
+        assert path.name == f"{t:019d}.png"
     writer.write(3_000_000_789, None, (H, W))  # no mask used: all static
     assert sorted(p.name for p in (tmp_path / "new" / "masks").iterdir()) == [
-        "1000000123.png", "2000000456.png", "3000000789.png"]  # no temporary left behind
+        "0000000001000000123.png", "0000000002000000456.png",
+        "0000000003000000789.png"]  # no temporary left behind
     folder = FolderMask(tmp_path / "new" / "masks")
     for t, m in masks.items():
         assert np.array_equal(_read(folder, t), m)
     assert not _read(folder, 3_000_000_789).any()
     assert writer.written == 3
+
+
+def test_saved_mask_names_sort_in_time_order_and_both_spellings_read(tmp_path: Path) -> None:
+    writer = MaskWriter(tmp_path / "m")
+    times = [999_999_999, 1_000_000_000, 20_000_000_000]  # 9, 10 and 11 digits
+    for i, t in enumerate(times):
+        writer.write(t, _mask(i + 1), (H, W))
+    names = sorted(p.name for p in (tmp_path / "m").iterdir())
+    assert [int(n[:-4]) for n in names] == times  # lexical order is time order
+    cv2.imwrite(str(tmp_path / "m" / "5.png"), np.full((H, W), 255, np.uint8))  # unpadded
+    folder = FolderMask(tmp_path / "m")
+    assert _read(folder, 5).all()
+    for i, t in enumerate(times):
+        assert np.array_equal(_read(folder, t), _mask(i + 1))
+
+
+def test_mask_writer_refuses_a_file_at_once(tmp_path: Path) -> None:
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(InputError, match="--save-masks names a file"):
+        MaskWriter(tmp_path / "f")
 
 
 def test_any_non_zero_value_or_channel_is_dynamic(tmp_path: Path) -> None:
@@ -116,7 +137,7 @@ def test_wrong_size_and_corrupt_masks_are_errors(tmp_path: Path) -> None:
 
 def test_writer_cannot_create_its_folder_under_a_file(tmp_path: Path) -> None:
     (tmp_path / "f").write_text("x")
-    with pytest.raises(InputError, match="cannot create the mask folder"):
+    with pytest.raises(InputError, match="is a file, not a folder"):
         MaskWriter(tmp_path / "f" / "masks")
 
 

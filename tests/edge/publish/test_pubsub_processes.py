@@ -82,7 +82,7 @@ def test_late_joiner_gets_latest_pose_at_once_and_liveliness(tmp_path: Path) -> 
     pub = spawn("publisher", str(tmp_path / "pub.json"), "cam7", "5", "100",
                 "--listen", ep, "--warmup", "0.3", "--hold", "3.0")
     wait_ready(pub)
-    watcher = subscribe_poses(lambda m: None, connect=[ep], latest=False,
+    watcher = subscribe_poses(lambda m: None, connect=[ep], history=False,
                               on_presence=lambda d, alive: presence.append((d, alive)))
     try:
         assert wait_until(lambda: ("cam7", True) in presence, 5.0), presence
@@ -97,13 +97,14 @@ def test_late_joiner_gets_latest_pose_at_once_and_liveliness(tmp_path: Path) -> 
 
         assert wait_until(latest_is_4, 5.0)
         assert dataclasses.replace(seen[0], wall_ns=0) == expected(4, "cam7")
-        # A subscriber that joins now gets the latest pose first, from the query.
+        # A subscriber that joins now gets the publisher's cache first: every pose from seq 0.
         first: list[PoseMessage] = []
         t0 = time.monotonic()
-        with subscribe_poses(first.append, device="cam7", connect=[ep]):
-            assert wait_until(lambda: len(first) > 0, 2.0)
+        with subscribe_poses(first.append, device="cam7", connect=[ep]) as late:
+            assert wait_until(lambda: len(first) == 5, 3.0)
         assert time.monotonic() - t0 < 4.0
-        assert first[0].seq == 4
+        assert [m.seq for m in first] == [0, 1, 2, 3, 4]
+        assert late.counters.missed == 0
         finish(pub)
         assert wait_until(lambda: ("cam7", False) in presence, 5.0), presence
         assert presence.index(("cam7", True)) < presence.index(("cam7", False))
@@ -117,7 +118,7 @@ def test_liveliness_disappears_when_publisher_is_killed(tmp_path: Path) -> None:
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     presence: list[tuple[str, bool]] = []
-    watcher = subscribe_poses(lambda m: None, listen=[ep], latest=False,
+    watcher = subscribe_poses(lambda m: None, listen=[ep], history=False,
                               on_presence=lambda d, alive: presence.append((d, alive)))
     pub = spawn("publisher", str(tmp_path / "pub.json"), "cam9", "0", "100",
                 "--connect", ep, "--hold", "30")
@@ -135,7 +136,8 @@ def test_liveliness_disappears_when_publisher_is_killed(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_router_killed_and_restarted_mid_stream(tmp_path: Path) -> None:
     """Publisher (peer) and subscriber (client, so only the router links them) survive a router
-    that dies and comes back: the publisher's calls stay fast, the subscriber receives again."""
+    that dies and comes back: the publisher's calls stay fast, the subscriber receives again
+    and recovers what was published meanwhile from the publisher's cache."""
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     router = spawn("router", str(port))
@@ -148,7 +150,7 @@ def test_router_killed_and_restarted_mid_stream(tmp_path: Path) -> None:
         wait_ready(pub)
         received: list[tuple[float, int]] = []
         sub = subscribe_poses(lambda m: received.append((time.monotonic(), m.seq)),
-                              connect=[ep], mode="client", latest=False)
+                              connect=[ep], mode="client", history=False)
         assert wait_until(lambda: len(received) > 100, 8.0), len(received)
         router.send_signal(signal.SIGKILL)
         router.wait(5)
@@ -164,8 +166,10 @@ def test_router_killed_and_restarted_mid_stream(tmp_path: Path) -> None:
         assert min(after) > max(before)
         assert all(b > a for a, b in itertools.pairwise(after)), "out of order"
         assert after[-1] == n - 1
-        assert sub.counters.missed > 0  # the dead time shows up as a seq gap
-        assert sub.counters.missed + len(received) >= n - 1 - received[0][1]
+        # The poses published while the router was down (1.5 s at 200 Hz, within the
+        # publisher's cache) are recovered when it comes back: nothing lost, nothing counted.
+        assert [s for _, s in received] == list(range(n))
+        assert sub.counters.missed == 0
         summary = json.loads((tmp_path / "pub.json").read_text())
         calls = np.array(summary["calls_s"])
         assert np.percentile(calls, 99) < 1e-3, np.percentile(calls, 99)
@@ -214,7 +218,7 @@ def test_bad_messages_reach_on_error_with_one_line(tmp_path: Path) -> None:
     session = open_session(build_zenoh_config(listen=[f"tcp/127.0.0.1:{port}"]), "test")
     errors: list[str] = []
     good: list[PoseMessage] = []
-    sub = Subscription(good.append, session=session, latest=False,
+    sub = Subscription(good.append, session=session, history=False,
                        on_error=lambda e: errors.append(str(e)))
     try:
         session.put("edge/bad/pose", b"{not json", encoding=zenoh.Encoding.APPLICATION_JSON)
