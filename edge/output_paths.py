@@ -34,7 +34,7 @@ def check_output_file(path: str | Path, option: str, *, make_parents: bool = Fal
         check_output_dir(parent, option)
         return out
     if not parent.is_dir():
-        raise InputError(out, f"{option}: {str(parent)!r} is not a folder")
+        raise InputError(out, f"{option}: {str(parent)!r} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(out, f"{option}: the folder {str(parent)!r} is not writable")
     if out.exists() and not os.access(out, os.W_OK):

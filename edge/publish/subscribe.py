@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import queue
 import threading
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -96,11 +97,11 @@ class SubscriptionCounters:
         recent = self._recent.setdefault(device, deque(maxlen=_REORDER_WINDOW))
         if last is None:
             self.missed_before_first += seq
-        elif seq in recent:
-            self.duplicates += 1
-            return False
-        elif seq < last and last - seq < _REORDER_WINDOW:
-            recent.append(seq)
+        elif seq <= last and last - seq < _REORDER_WINDOW:
+            if seq in recent:
+                self.duplicates += 1
+                return False
+            recent.append(seq)  # a late arrival fills its gap
             self.received_in_run[device] += 1
             self.poses += 1
             return True
@@ -145,13 +146,20 @@ class Subscription:
         self._session = session if session is not None else open_session(
             conf if conf is not None else build_zenoh_config(role="listener"), "subscriber")
         self._peers_seen = False
-        hist = (ext.HistoryConfig(detect_late_publishers=True, max_samples=HISTORY_SAMPLES)
-                if history else None)
-        pose_sub = ext.declare_advanced_subscriber(
-            self._session, pose_key(chunk), self._pose, history=hist,
-            recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
-            subscriber_detection=True)
-        self._subs: list[Any] = [pose_sub, pose_sub.sample_miss_listener(self._miss)]
+        self._history = history
+        self._closing = False
+        # One advanced subscriber per device, declared when the device's liveliness token is
+        # seen (see _declare_device); a plain one reports what cannot be decoded.
+        self._devices: dict[str, list[Any]] = {}
+        self._todo: queue.Queue[str | None] = queue.Queue()
+        self._worker = threading.Thread(target=self._declare_loop, name="edge-subscribe",
+                                        daemon=True)
+        self._worker.start()
+        self._subs: list[Any] = [
+            self._session.declare_subscriber(pose_key(chunk), self._pose_plain),
+            self._session.liveliness().declare_subscriber(
+                liveliness_key(chunk), self._token, history=True),
+        ]
         if on_status is not None:
             self._subs.append(self._session.declare_subscriber(status_key(chunk), self._status))
         if on_presence is not None:
@@ -165,14 +173,68 @@ class Subscription:
             self._peers_seen = bool(list(info.peers_zid()) or list(info.routers_zid()))
         return self._peers_seen
 
+    def devices(self) -> list[str]:
+        """The devices whose pose stream this subscription has opened (token seen)."""
+        with self._lock:
+            return sorted(self._devices)
+
     def close(self) -> None:
         self.peers_reached()
-        for sub in reversed(self._subs):
+        self._closing = True
+        self._todo.put(None)
+        self._worker.join(timeout=5.0)
+        with self._lock:
+            device_subs = [s for subs in self._devices.values() for s in subs]
+        for sub in [*reversed(device_subs), *reversed(self._subs)]:
             with contextlib.suppress(zenoh.ZError):
                 sub.undeclare()
         self._subs = []
         if self._owns:
             close_session(self._session, "subscriber")
+
+    # --- per-device advanced subscribers --------------------------------------------------------
+
+    def _token(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT or self._closing:
+            return
+        try:
+            device = device_from_key(str(sample.key_expr))
+        except MessageError:
+            return
+        self._todo.put(device)
+
+    def _declare_loop(self) -> None:
+        while True:
+            device = self._todo.get()
+            if device is None:
+                return
+            with self._lock:
+                if device in self._devices or self._closing:
+                    continue
+            try:
+                subs = self._declare_device(device)
+            except zenoh.ZError as exc:
+                log.warning("subscriber: cannot subscribe to %s: %s", device, exc)
+                continue
+            with self._lock:
+                self._devices[device] = subs
+
+    def _declare_device(self, device: str) -> list[Any]:
+        """The advanced subscriber of one device, declared once its liveliness token is seen.
+
+        By then the device's declarations, its pose cache among them, have reached this
+        session (declarations travel in order, the token last), so the initial history query
+        finds the cache; live poses that arrive while it runs are held back and delivered in
+        seq order after it. Declared earlier (before any link), the first live pose could
+        overtake a late history and the poses before it would be lost.
+        """
+        hist = (ext.HistoryConfig(detect_late_publishers=True, max_samples=HISTORY_SAMPLES)
+                if self._history else None)
+        sub = ext.declare_advanced_subscriber(
+            self._session, pose_key(device), self._pose, history=hist,
+            recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+            subscriber_detection=True)
+        return [sub, sub.sample_miss_listener(self._miss)]
 
     def __enter__(self) -> Subscription:
         return self
@@ -181,6 +243,24 @@ class Subscription:
         self.close()
 
     # --- zenoh callbacks ----------------------------------------------------------------------
+
+    def _pose_plain(self, sample: zenoh.Sample) -> None:
+        """Every sample on the pose key: only reports what cannot be decoded, for devices
+        without their own subscriber (theirs reports it); poses are delivered by those."""
+        try:
+            device = device_from_key(str(sample.key_expr))
+        except MessageError:
+            device = ""
+        with self._lock:
+            if device in self._devices:
+                return
+        try:
+            decode_pose(sample.payload.to_bytes(), str(sample.key_expr))
+        except MessageError as exc:
+            self._report(exc)
+            return
+        log.debug("subscriber: pose on %s before (or without) the device's liveliness token",
+                  sample.key_expr)
 
     def _pose(self, sample: zenoh.Sample) -> None:
         msg = self._decode(sample, decode_pose)
@@ -214,12 +294,15 @@ class Subscription:
         try:
             return decode(sample.payload.to_bytes(), str(sample.key_expr))
         except MessageError as exc:
-            self.counters.bad += 1
-            if self._on_error is not None:
-                self._on_error(exc)
-            else:
-                log.warning("%s", exc)
+            self._report(exc)
             return None
+
+    def _report(self, exc: MessageError) -> None:
+        self.counters.bad += 1
+        if self._on_error is not None:
+            self._on_error(exc)
+        else:
+            log.warning("%s", exc)
 
 
 def subscribe_poses(
