@@ -173,7 +173,7 @@ def decode_pose(payload: bytes, where: str = "pose") -> PoseMessage:
         obj["device"], obj["seq"], obj["t_ns"], obj["state"], obj["map_id"],
         None if p is None else (float(p[0]), float(p[1]), float(p[2])),
         None if q is None else (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
-        int(obj.get("wall_ns", 0)),
+        _optional_int(obj, where, "wall_ns"),
     )
 
 
@@ -193,8 +193,8 @@ def decode_status(payload: bytes, where: str = "status") -> StatusMessage:
     _check_status(obj, where)
     return StatusMessage(
         obj["device"], obj["seq"], float(obj["fps"]), obj["dropped_frames"], obj["state"],
-        obj["model_id"], float(obj["uptime_s"]), int(obj.get("publish_dropped", 0)),
-        int(obj.get("wall_ns", 0)),
+        obj["model_id"], float(obj["uptime_s"]), _optional_int(obj, where, "publish_dropped"),
+        _optional_int(obj, where, "wall_ns"),
     )
 
 
@@ -223,14 +223,19 @@ def decode_mask(payload: bytes, attachment: bytes | None, where: str = "mask") -
         raise MessageError(where, "mask sample has no attachment (expected edge.mask/1 JSON)")
     head = _load(attachment, where, MASK_SCHEMA)
     _check_mask_head(head, where)
-    img = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_GRAYSCALE)
+    img = None
+    if payload:
+        try:
+            img = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_GRAYSCALE)
+        except cv2.error:
+            img = None
     if img is None:
         raise MessageError(where, "payload is not a PNG image")
     if img.shape != (head["height"], head["width"]):
         raise MessageError(where, f"PNG is {img.shape[1]}x{img.shape[0]} but the attachment says"
                            f" {head['width']}x{head['height']}")
     return MaskMessage(head["device"], head["seq"], head["t_ns"], head["model_id"], img > 127,
-                       int(head.get("wall_ns", 0)))
+                       _optional_int(head, where, "wall_ns"))
 
 
 # --- validation -------------------------------------------------------------------------------
@@ -260,6 +265,13 @@ def _require(obj: dict[str, Any], where: str, name: str, kind: type | tuple[type
     if (isinstance(value, bool) and kind is not bool) or not isinstance(value, kind):
         raise MessageError(where, f"field {name!r} must be {_kind_name(kind)}, got {value!r}")
     return value
+
+
+def _optional_int(obj: dict[str, Any], where: str, name: str) -> int:
+    """An optional integer field (0 when absent); present, it must be an integer."""
+    if name not in obj:
+        return 0
+    return int(_require(obj, where, name, int))
 
 
 def _kind_name(kind: type | tuple[type, ...]) -> str:

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import struct
 import zlib
 from collections.abc import Iterator
@@ -191,6 +192,7 @@ class OutlierLogReader:
 
     def __iter__(self) -> Iterator[OutlierLogFrame]:
         with self.path.open("rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
             fh.seek(self._data_start)
             index = 0
             while True:
@@ -203,8 +205,12 @@ class OutlierLogReader:
                 magic, n, t_ns, fidx, map_id, state, nkp, *pose = _REC_HEAD.unpack(head)
                 if magic != RECORD_MAGIC:
                     raise OutlierLogError(self.path, f"record {index}: bad record magic")
-                raw = fh.read(n * ENTRY_DTYPE.itemsize + _CRC.size)
-                if len(raw) < n * ENTRY_DTYPE.itemsize + _CRC.size:
+                want = n * ENTRY_DTYPE.itemsize + _CRC.size
+                if want > size - fh.tell():  # never allocate for a count the file cannot hold
+                    self._torn(index)
+                    return
+                raw = fh.read(want)
+                if len(raw) < want:
                     self._torn(index)
                     return
                 body, crc = raw[: -_CRC.size], _CRC.unpack(raw[-_CRC.size :])[0]
