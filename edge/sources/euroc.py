@@ -35,6 +35,7 @@ from edge.calib.io import StereoRectification, is_rectified_pair
 from edge.errors import RecordingError
 from edge.record.euroc_writer import write_euroc
 from edge.sources.base import StereoSource
+from edge.sources.corrupt import SkipCounter, frames_skipping_corrupt
 from edge.sources.recording import imu_between
 from edge.transforms import invert_T, make_T, quat_xyzw_to_rotation
 from edge.types import CameraIntrinsics, StereoCalibration, StereoFrame
@@ -174,6 +175,7 @@ class EurocReader(StereoSource):
         self.t_ns = np.asarray([t for t, _, _ in self._pairs], dtype=np.int64)
         self._masks = self._read_masks()
         self._gt = self._read_groundtruth(T_BS0)
+        self.skipped = SkipCounter()  # unreadable pairs skipped while iterating
         imu_rows = self._optional_rows(mav0 / "imu0" / "data.csv", 7)
         self._imu = None if imu_rows is None else (
             np.asarray([int(r[1][0]) for r in imu_rows], dtype=np.int64),
@@ -182,11 +184,18 @@ class EurocReader(StereoSource):
     def _cam_files(self, cam: str) -> dict[int, Path]:
         csv = self.mav0 / cam / "data.csv"
         files = {}
+        missing: list[int] = []
         for lineno, parts in read_csv_rows(csv, 2):
             f = self.mav0 / cam / "data" / parts[1]
             if not f.is_file():
-                raise RecordingError(csv, f"line {lineno}: frame file {f} does not exist")
+                missing.append(lineno)
+                continue
             files[int(parts[0])] = f
+        if missing:  # its pair is skipped (counted below with the unpaired ones)
+            log.warning("%s: %d listed image(s) missing (first at line %d); their pairs are "
+                        "skipped", csv, len(missing), missing[0])
+        if not files and missing:
+            raise RecordingError(csv, "no listed image exists")
         return files
 
     def _pair_images(self) -> list[tuple[int, Path, Path]]:
@@ -279,8 +288,9 @@ class EurocReader(StereoSource):
                            gt_T_world_cam=self._gt[i])
 
     def __iter__(self) -> Iterator[StereoFrame]:
-        for i in range(len(self)):
-            yield self[i]
+        """Every pair in order; an unreadable image skips its pair, counted in :attr:`skipped`
+        (see :mod:`edge.sources.corrupt`); ``reader[i]`` raises instead."""
+        return frames_skipping_corrupt(len(self), self.__getitem__, self.path, self.skipped)
 
     def close(self) -> None:
         """Nothing is held open between frames."""

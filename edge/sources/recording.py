@@ -36,6 +36,7 @@ from edge.record.framecodec import (
 )
 from edge.record.writer import FORMAT, IMU_HEADER, INDEX_HEADER
 from edge.sources.base import StereoSource
+from edge.sources.corrupt import SkipCounter, frames_skipping_corrupt
 from edge.trajectory import read_tum
 from edge.types import StereoCalibration, StereoFrame
 from edge.yaml_errors import yaml_problem
@@ -152,6 +153,7 @@ class RecordingReader(StereoSource):
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        self.skipped = SkipCounter()  # damaged frames skipped while iterating
         if not self.path.is_dir():
             raise RecordingError(self.path, "no such recording folder")
         self._read_header(self.path / "recording.yaml")
@@ -299,8 +301,9 @@ class RecordingReader(StereoSource):
         return imu_between(*self._imu, int(self.t_ns[i - 1]) if i else None, int(self.t_ns[i]))
 
     def __iter__(self) -> Iterator[StereoFrame]:
-        for i in range(len(self)):
-            yield self[i]
+        """Every frame in order; a frame whose bytes do not decode is skipped and counted in
+        :attr:`skipped` (see :mod:`edge.sources.corrupt`); ``reader[i]`` raises instead."""
+        return frames_skipping_corrupt(len(self), self.__getitem__, self.path, self.skipped)
 
     def close(self) -> None:
         self._frames.close()

@@ -163,7 +163,7 @@ def test_mav0_folder_itself_is_accepted(tmp_path: Path) -> None:
         ("cam0/data.csv", "#t\n1000000000\n", "line 2: expected an integer timestamp and 1"),
         ("cam0/data.csv", "#t\n1050000000,1050000000.png\n1000000000,1000000000.png\n",
          "line 3: timestamp 1000000000 is not after 1050000000"),
-        ("cam0/data.csv", "#t\n1000000000,nothere.png\n", r"frame file .*nothere\.png does not"),
+        ("cam0/data.csv", "#t\n1000000000,nothere.png\n", "no listed image exists"),
         ("cam1/sensor.yaml", "%YAML:1.0\nresolution: [64, 48]\n", "missing key 'intrinsics'"),
         ("cam1/sensor.yaml", "%YAML:1.0\nT_BS: [\n", r"sensor\.yaml: not valid YAML"),
         ("imu0/data.csv", "#t\n1,2,3,4,5,6,x\n", r"imu0/data\.csv: line 2: expected 6 numbers"),
