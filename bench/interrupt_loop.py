@@ -4,8 +4,9 @@
 
 Each run replays ``RECORDING`` with ``--record`` (lossless png), ``--trajectory``,
 ``--outlier-log`` and ``--save-masks`` and gets SIGINT or SIGTERM (chosen at random; sometimes a
-second one shortly after, "stop now") at a random moment, from before the first frame to after
-the last. Then:
+second one shortly after, "stop now") at a random moment: one run in five during start-up, the
+others up to ``--max-after`` seconds after the first pose was written (so a loaded machine's
+slow start-up does not turn every run into a start-up test). Then:
 
 * the trajectory parses (``read_tum``; an empty file is valid: nothing was tracked yet);
 * the outlier log reads to its end (a torn last record is allowed and ignored by the reader);
@@ -141,7 +142,8 @@ def one_run(recording: Path, out: Path, run: int, rng: random.Random, *, max_aft
     for p in sorted(out.rglob("*"), reverse=True):
         p.unlink() if p.is_file() else p.rmdir()
     sig = rng.choice([signal.SIGINT, signal.SIGTERM])
-    after = rng.uniform(0.2, max_after_s)
+    during_startup = rng.random() < 0.2  # 1 run in 5: before the first frame
+    after = rng.uniform(0.05, 2.0) if during_startup else rng.uniform(0.0, max_after_s)
     twice = rng.random() < 0.2
     cmd = _edge_slam("--replay", str(recording), "--record", str(out / "rec"),
                      "--record-encoding", "png", "--trajectory", str(out / "t.txt"),
@@ -149,7 +151,14 @@ def one_run(recording: Path, out: Path, run: int, rng: random.Random, *, max_aft
                      "--no-publish", "--mask", "none")
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    t0 = time.monotonic()
+    if not during_startup:  # the moment counts from the first pose written
+        traj = out / "t.txt"
+        while (proc.poll() is None and time.monotonic() - t0 < 300
+               and not (traj.exists() and traj.stat().st_size > 0)):
+            time.sleep(0.02)
     time.sleep(after)
+    after = time.monotonic() - t0
     if proc.poll() is None:
         proc.send_signal(sig)
         if twice:
@@ -175,8 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=50)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--seed", type=int, default=11)
-    p.add_argument("--max-after", type=float, default=10.0, metavar="S",
-                   help="latest moment of the signal, seconds after the start")
+    p.add_argument("--max-after", type=float, default=6.0, metavar="S",
+                   help="latest moment of the signal, seconds after the first pose (4 runs in "
+                        "5; the fifth gets it during start-up)")
     p.add_argument("--tolerance-m", type=float, default=0.005)
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)

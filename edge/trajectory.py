@@ -54,6 +54,9 @@ class Trajectory:
         return Trajectory(np.asarray(t_ns, dtype=np.int64), T[:, :3, 3].copy(), q)
 
 
+_MAX_ABS_SECONDS = Decimal(2**63 - 1) / 1_000_000_000
+
+
 def seconds_text_to_ns(text: str) -> int:
     """Exact conversion of a decimal seconds string (``"1403636579.763555584"``) to ns."""
     try:
@@ -62,6 +65,9 @@ def seconds_text_to_ns(text: str) -> int:
         raise ValueError(f"not a number: {text!r}") from exc
     if not value.is_finite():
         raise ValueError(f"not a finite number: {text!r}")
+    # int64 nanoseconds; the exponent test first keeps Decimal arithmetic from overflowing
+    if value.adjusted() > 10 or value.copy_abs() >= _MAX_ABS_SECONDS:
+        raise ValueError(f"timestamp {text!r} is out of range (|t| < 9.2e9 s)")
     return int((value * 1_000_000_000).to_integral_value())
 
 

@@ -81,3 +81,12 @@ def test_bad_files_raise_one_line_naming_the_file(tmp_path: Path, text: str, mes
     assert message in str(info.value) and "\n" not in str(info.value)
     with pytest.raises(TrajectoryError, match="no such trajectory file"):
         read_tum(tmp_path / "missing.txt")
+
+
+def test_out_of_range_timestamps_are_one_line_errors(tmp_path: Path) -> None:
+    # found by the fuzz suite: these used to raise decimal.Overflow / OverflowError
+    for t in ("1e309000000001", "9300000000.0", "-1e12"):
+        path = tmp_path / "t.txt"
+        path.write_text(f"{t} 0 0 0 0 0 0 1\n")
+        with pytest.raises(TrajectoryError, match=r"line 1: timestamp .* is out of range"):
+            read_tum(path)
