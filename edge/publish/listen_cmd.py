@@ -97,6 +97,23 @@ def _listen(args: argparse.Namespace) -> int:
                        on_status=None if args.no_status else (lambda m: put("status", m)),
                        on_presence=lambda d, alive: put("presence", (d, alive)),
                        on_error=lambda e: put("error", e))
+    def handle(kind: str, value: Any) -> None:
+        nonlocal n_poses
+        if kind == "pose":
+            n_poses += 1
+            if value.p is not None:
+                tracks.setdefault(value.device, []).append(value.p)
+            line = format_pose(value)
+        elif kind == "status":
+            line = format_status(value)
+        elif kind == "presence":
+            line = f"device {value[0]} {'appeared' if value[1] else 'disappeared'}"
+        else:
+            assert isinstance(value, MessageError)
+            line = f"bad message: {value}"
+        if not args.quiet:
+            print(line, flush=True)
+
     try:
         while args.count is None or n_poses < args.count:
             sub.peers_reached()
@@ -107,22 +124,16 @@ def _listen(args: argparse.Namespace) -> int:
                 kind, value = events.get(timeout=wait)
             except queue.Empty:
                 continue
-            if kind == "pose":
-                n_poses += 1
-                if value.p is not None:
-                    tracks.setdefault(value.device, []).append(value.p)
-                line = format_pose(value)
-            elif kind == "status":
-                line = format_status(value)
-            elif kind == "presence":
-                line = f"device {value[0]} {'appeared' if value[1] else 'disappeared'}"
-            else:
-                assert isinstance(value, MessageError)
-                line = f"bad message: {value}"
-            if not args.quiet:
-                print(line, flush=True)
+            handle(kind, value)
     finally:
         sub.close()
+        # what arrived before the stop (Ctrl-C, --timeout) but was not handled yet is handled
+        # now, so the count printed is what the subscription received
+        while args.count is None or n_poses < args.count:
+            try:
+                handle(*events.get_nowait())
+            except queue.Empty:
+                break
         print(format_summary(n_poses, sub), flush=True)
         reached = sub.peers_reached()
         if not reached:

@@ -189,3 +189,34 @@ def test_listen_to_nobody_exits_1_and_says_so(tmp_path: Path) -> None:
     assert "Traceback" not in cli.stderr
     assert cli.stdout.startswith("received 0 poses")
 
+
+
+@pytest.mark.slow
+def test_listen_cli_started_first_and_stopped_at_once_counts_everything(tmp_path: Path) -> None:
+    """The issue's commands: ``edge-slam listen`` first, then a device; Ctrl-C right after the
+    device is done. Everything the subscription received is counted (nothing left unread)."""
+    import signal
+
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    cli = subprocess.Popen([sys.executable, "-m", "edge.cli", "listen", "-q", "--connect", ep,
+                            "--timeout", "60"], cwd=REPO, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    pub = None
+    try:
+        time.sleep(1.0)
+        pub = spawn("publisher", str(tmp_path / "pub.json"), "cam0", "120", "40",
+                    "--listen", ep, "--warmup", "0", "--hold", "1.5")
+        wait_ready(pub)
+        finish(pub, timeout_s=30)
+        cli.send_signal(signal.SIGINT)
+        out, err = cli.communicate(timeout=30)
+    finally:
+        if pub is not None:
+            stop(pub)
+        if cli.poll() is None:
+            cli.kill()
+            cli.communicate()
+    assert "Traceback" not in err
+    assert out.splitlines()[-1].startswith(
+        "received 120 poses from 1 device(s); missed 0 (0 before the first received"), out
