@@ -48,7 +48,7 @@ def test_mtls_router_acl_device_publishes_only_under_its_own_id(tmp_path: Path) 
     try:
         wait_ready(router)
         sub = Subscription(got.append, conf=build_zenoh_config(config_file=listener_conf),
-                           history=False, on_presence=lambda d, a: presence.append((d, a)))
+                           on_presence=lambda d, a: presence.append((d, a)))
         spy = sub._session.declare_subscriber("edge/**", lambda s: raw.append(str(s.key_expr)))
         pub = ZenohPublisher.open(build_zenoh_config(config_file=device_conf), "cam0")
         deadline = time.monotonic() + 10
