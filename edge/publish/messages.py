@@ -120,6 +120,7 @@ class StatusMessage:
     uptime_s: float
     publish_dropped: int = 0
     wall_ns: int = 0
+    publish_queue: int = 0  # poses waiting in the publisher's queue (added within version 1)
 
 
 @dataclass(frozen=True)
@@ -182,7 +183,7 @@ def encode_status(msg: StatusMessage) -> bytes:
         "schema": STATUS_SCHEMA, "device": msg.device, "seq": msg.seq, "fps": msg.fps,
         "dropped_frames": msg.dropped_frames, "state": msg.state, "model_id": msg.model_id,
         "uptime_s": msg.uptime_s, "publish_dropped": msg.publish_dropped,
-        "wall_ns": msg.wall_ns,
+        "wall_ns": msg.wall_ns, "publish_queue": msg.publish_queue,
     }
     _check_status(obj, "status")
     return json.dumps(obj, separators=(",", ":")).encode()
@@ -194,7 +195,7 @@ def decode_status(payload: bytes, where: str = "status") -> StatusMessage:
     return StatusMessage(
         obj["device"], obj["seq"], float(obj["fps"]), obj["dropped_frames"], obj["state"],
         obj["model_id"], float(obj["uptime_s"]), _optional_int(obj, where, "publish_dropped"),
-        _optional_int(obj, where, "wall_ns"),
+        _optional_int(obj, where, "wall_ns"), _optional_int(obj, where, "publish_queue"),
     )
 
 

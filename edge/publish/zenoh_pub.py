@@ -206,7 +206,7 @@ class ZenohPublisher:
         self._last_status = now
         msg = StatusMessage(self.device_id, self._status_seq, round(float(fps), 3), int(dropped),
                             state, model_id, round(now - self._t0, 3), self.counters.dropped,
-                            time.time_ns())
+                            time.time_ns(), publish_queue=len(self._poses))
         self._status_seq += 1
         with self._lock:
             self._statuses.append(msg)
