@@ -52,6 +52,8 @@ log = logging.getLogger(__name__)
 
 
 _REORDER_WINDOW = 64
+#: Seconds a gap-fill query waits for the device's answer.
+FILL_TIMEOUT_S = 2.0
 
 #: Poses a subscriber asks each publisher's cache for when it detects it (its history).
 HISTORY_SAMPLES = 4096
@@ -151,7 +153,8 @@ class Subscription:
         # One advanced subscriber per device, declared when the device's liveliness token is
         # seen (see _declare_device); a plain one reports what cannot be decoded.
         self._devices: dict[str, list[Any]] = {}
-        self._todo: queue.Queue[str | None] = queue.Queue()
+        self._todo: queue.Queue[tuple[str, str, int] | None] = queue.Queue()
+        self._filling: dict[str, list[PoseMessage]] = {}
         self._worker = threading.Thread(target=self._declare_loop, name="edge-subscribe",
                                         daemon=True)
         self._worker.start()
@@ -201,13 +204,17 @@ class Subscription:
             device = device_from_key(str(sample.key_expr))
         except MessageError:
             return
-        self._todo.put(device)
+        self._todo.put(("declare", device, 0))
 
     def _declare_loop(self) -> None:
         while True:
-            device = self._todo.get()
-            if device is None:
+            task = self._todo.get()
+            if task is None:
                 return
+            what, device, first_seq = task
+            if what == "fill":
+                self._fill(device, first_seq)
+                continue
             with self._lock:
                 if device in self._devices or self._closing:
                     continue
@@ -267,9 +274,54 @@ class Subscription:
         if msg is None:
             return
         with self._lock:
+            held = self._filling.get(msg.device)
+            if held is not None:  # a gap fill is running: keep the order, deliver after it
+                held.append(msg)
+                return
+            if self._history and msg.seq > 0 and msg.device not in self.counters.last_seq:
+                self._filling[msg.device] = [msg]
+                self._todo.put(("fill", msg.device, msg.seq))
+                return
             fresh = self.counters.count(msg.device, msg.seq)
         if fresh:
             self._on_pose(msg)
+
+    def _fill(self, device: str, first_seq: int) -> None:
+        """The first pose seen from ``device`` is ``first_seq`` > 0: ask the device for the
+        earlier ones it still keeps (``edge/<id>/pose?since=0;until=first_seq-1``), deliver
+        them in order, then the live poses held meanwhile. Normally zenoh's history already
+        delivered them (then the first pose seen is seq 0 and this never runs); this covers
+        the live pose that overtakes the history at the very first contact."""
+        found: dict[int, PoseMessage] = {}
+        key = pose_key(device)
+        selector = zenoh.Selector(key, zenoh.Parameters({"since": "0",
+                                                         "until": str(first_seq - 1)}))
+        try:
+            for reply in self._session.get(selector, timeout=FILL_TIMEOUT_S,
+                                           consolidation=zenoh.ConsolidationMode.NONE):
+                if reply.ok is None:
+                    continue
+                msg = self._decode(reply.ok, decode_pose)
+                if msg is not None and msg.device == device and msg.seq < first_seq:
+                    found[msg.seq] = msg
+        except zenoh.ZError as exc:
+            log.warning("subscriber: gap fill for %s failed: %s", device, exc)
+        if found:
+            log.debug("subscriber: %s: %d earlier poses fetched by gap fill", device, len(found))
+        batch = [found[s] for s in sorted(found)]
+        while True:
+            with self._lock:
+                held = self._filling.get(device, [])
+                if not batch and not held:
+                    self._filling.pop(device, None)
+                    return
+                self._filling[device] = []
+            for msg in batch + held:
+                with self._lock:
+                    fresh = self.counters.count(msg.device, msg.seq)
+                if fresh:
+                    self._on_pose(msg)
+            batch = []
 
     def _miss(self, miss: ext.Miss) -> None:
         with self._lock:

@@ -13,7 +13,9 @@ example a listener still retrying its connection when the replay starts, fetches
 so it gets every pose from seq 0 as long as it connects within the cache's span.
 
 Late joiners that only want the newest value: queryables on ``edge/<id>/pose`` and
-``edge/<id>/status`` answer a ``get`` with the latest message at once. Presence: the liveliness
+``edge/<id>/status`` answer a ``get`` with the latest message at once; ``edge/<id>/pose?since=A;
+until=B`` answers every pose still kept (the last :data:`POSE_CACHE`) with ``A <= seq <= B`` —
+the subscriber's gap fill when its first pose of a device is not seq 0. Presence: the liveliness
 token ``edge/<id>`` lives as long as the session.
 
 Who received it: the publisher watches whether any subscriber matches its pose key and whether
@@ -78,6 +80,8 @@ class ZenohPublisher:
     ``ros2_domain`` not None also publishes geometry_msgs/PoseStamped for rmw_zenoh.
     ``owns_session``: close the session in :meth:`close`. ``endpoints``: how the session was
     told to reach others (for the "nobody reached" message), e.g. ``"connect tcp/10.0.0.2:7447"``.
+    ``zenoh_cache``: poses zenoh-ext's cache keeps (the gap-fill queryable keeps
+    :data:`POSE_CACHE` either way; smaller only in tests of the gap fill).
     """
 
     def __init__(
@@ -92,6 +96,7 @@ class ZenohPublisher:
         ros2_topic: str | None = None,
         owns_session: bool = True,
         endpoints: str = "",
+        zenoh_cache: int = POSE_CACHE,
     ) -> None:
         self.device_id = check_device_id(device_id)
         self.counters = PublishCounters()
@@ -105,6 +110,7 @@ class ZenohPublisher:
         self._mask_seq = 0
         self._status_seq = 0
         self._latest_pose: bytes | None = None
+        self._recent_poses: deque[tuple[int, bytes]] = deque(maxlen=POSE_CACHE)
         self._latest_status: bytes | None = None
         self._poses: deque[tuple[Any, ...]] = deque()
         self._masks: deque[tuple[Any, ...]] = deque()
@@ -123,7 +129,7 @@ class ZenohPublisher:
         self._pose_pub = ext.declare_advanced_publisher(
             session, pose_key(device_id), encoding=_JSON, congestion_control=_DROP,
             priority=zenoh.Priority.DATA_HIGH, express=True,
-            cache=ext.CacheConfig(POSE_CACHE),
+            cache=ext.CacheConfig(zenoh_cache),
             sample_miss_detection=ext.MissDetectionConfig(heartbeat=HEARTBEAT_S,
                                                           sporadic_heartbeat=None),
             publisher_detection=True)
@@ -316,6 +322,7 @@ class ZenohPublisher:
                                                   wall_ns=wall_ns))
                 self._pose_pub.put(payload)
                 self._latest_pose = payload
+                self._recent_poses.append((seq, payload))
                 self.counters.poses_sent += 1
                 if self._matched:
                     self.counters.poses_matched += 1
@@ -343,7 +350,23 @@ class ZenohPublisher:
     # --- late joiners -------------------------------------------------------------------------
 
     def _answer_pose(self, query: zenoh.Query) -> None:
-        self._answer(query, pose_key(self.device_id), self._latest_pose)
+        """The latest pose; with ``?since=A;until=B`` every kept pose with A <= seq <= B."""
+        key = pose_key(self.device_id)
+        since = query.parameters.get("since")
+        if since is None:
+            self._answer(query, key, self._latest_pose)
+            return
+        until = query.parameters.get("until")
+        try:
+            lo, hi = int(since), (int(until) if until is not None else None)
+        except ValueError:
+            with query:
+                query.reply_err(f"since/until must be integers, got {since!r}/{until!r}")
+            return
+        with query:
+            for seq, payload in list(self._recent_poses):
+                if seq >= lo and (hi is None or seq <= hi):
+                    query.reply(key, payload, encoding=_JSON)
 
     def _answer_status(self, query: zenoh.Query) -> None:
         self._answer(query, status_key(self.device_id), self._latest_status)

@@ -220,3 +220,26 @@ def test_listen_cli_started_first_and_stopped_at_once_counts_everything(tmp_path
     assert "Traceback" not in err
     assert out.splitlines()[-1].startswith(
         "received 120 poses from 1 device(s); missed 0 (0 before the first received"), out
+
+
+def test_gap_fill_fetches_what_zenoh_history_did_not_bring() -> None:
+    """When the first pose a subscriber sees from a device is not seq 0 (zenoh's history came
+    too late or held less), it asks the device for the earlier ones and delivers all in order."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    session = open_session(build_zenoh_config(listen=[ep]), "test")
+    pub = ZenohPublisher(session, "cam2", owns_session=False, zenoh_cache=1)
+    got: list[int] = []
+    sub = None
+    try:
+        for i in range(30):
+            pub.pose(1000 + i, "ok", 0, np.eye(4))
+        time.sleep(0.5)  # all sent; zenoh's cache now holds only seq 29
+        sub = subscribe_poses(lambda m: got.append(m.seq), connect=[ep])
+        assert _wait_until(lambda: len(got) >= 30, 8.0), got
+    finally:
+        if sub is not None:
+            sub.close()
+        pub.close()
+        session.close()
+    assert got == list(range(30))
+    assert sub.counters.missed == 0 and sub.counters.missed_before_first == 0
