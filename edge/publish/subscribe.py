@@ -66,8 +66,7 @@ class SubscriptionCounters:
     ``poses`` delivered; ``missed``: seqs never received up to the highest one seen, including
     the ones before the first received (``missed_before_first`` of them), summed over devices
     and device restarts; ``duplicates`` (a seq delivered twice, dropped); ``bad`` (undecodable);
-    ``restarts`` (seq went backwards); ``zenoh_misses``: gaps zenoh's own sample-miss detection
-    reported (samples it could not recover).
+    ``restarts`` (seq went backwards).
     """
 
     poses: int = 0
@@ -77,7 +76,6 @@ class SubscriptionCounters:
     duplicates: int = 0
     bad: int = 0
     restarts: int = 0
-    zenoh_misses: int = 0
     last_seq: dict[str, int] = field(default_factory=dict)
     received_in_run: dict[str, int] = field(default_factory=dict)
     _recent: dict[str, deque[int]] = field(default_factory=dict, repr=False)
@@ -241,7 +239,9 @@ class Subscription:
             self._session, pose_key(device), self._pose, history=hist,
             recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
             subscriber_detection=True)
-        return [sub, sub.sample_miss_listener(self._miss)]
+        # No sample-miss listener: ``missed`` is counted from the seqs, and a miss callback
+        # that zenoh's background task fires while Python shuts down aborts the process.
+        return [sub]
 
     def __enter__(self) -> Subscription:
         return self
@@ -322,10 +322,6 @@ class Subscription:
                 if fresh:
                     self._on_pose(msg)
             batch = []
-
-    def _miss(self, miss: ext.Miss) -> None:
-        with self._lock:
-            self.counters.zenoh_misses += int(miss.nb)
 
     def _status(self, sample: zenoh.Sample) -> None:
         msg = self._decode(sample, decode_status)
