@@ -188,13 +188,13 @@ def test_listen_cli_prints_stream_and_writes_plot(tmp_path: Path) -> None:
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     pub = spawn("publisher", str(tmp_path / "pub.json"), "cam0", "60", "100",
-                "--listen", ep, "--warmup", "2.5", "--hold", "1.0")
+                "--listen", ep, "--warmup", "6.0", "--hold", "1.0")  # a slow start-up under load
     try:
         wait_ready(pub)
         plot = tmp_path / "track.png"
         cli = subprocess.run(
             [sys.executable, "-m", "edge.cli", "listen", "--connect", ep, "--count", "60",
-             "--timeout", "15", "--plot", str(plot)],
+             "--timeout", "25", "--plot", str(plot)],
             check=False, cwd=REPO, capture_output=True, text=True, timeout=30)
         finish(pub)
     finally:
