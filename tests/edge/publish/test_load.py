@@ -35,11 +35,14 @@ def test_replay_under_a_busy_core_slows_but_loses_nothing(recording: Path) -> No
         got.append((m.seq, time.time_ns() - m.wall_ns))
 
     hog = subprocess.Popen([sys.executable, "-c", _HOG])
-    sub = subscribe_poses(on_pose, connect=[ep], device="load", on_status=statuses.append)
+    # The listener listens and the replay connects: the link exists from the replay's first
+    # frame. (The other way round, the listener's connect retries back off to 2 s, and a
+    # 36-frame replay can start and finish between two of them: nothing received at all.)
+    sub = subscribe_poses(on_pose, listen=[ep], device="load", on_status=statuses.append)
     try:
         run = subprocess.run(
             [sys.executable, "-m", "edge.cli", "--replay", str(recording), "--loop",
-             "--max-frames", "36", "--mask", "none", "--device-id", "load", "--zenoh-listen",
+             "--max-frames", "36", "--mask", "none", "--device-id", "load", "--zenoh-connect",
              ep], cwd=REPO, capture_output=True, text=True, timeout=300, check=False)
         deadline = time.monotonic() + 10
         while len(got) < 36 and time.monotonic() < deadline:
