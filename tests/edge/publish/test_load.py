@@ -54,5 +54,9 @@ def test_replay_under_a_busy_core_slows_but_loses_nothing(recording: Path) -> No
     assert sub.counters.missed == 0
     assert statuses and max(s.publish_queue for s in statuses) <= 2
     assert all(s.publish_dropped == 0 for s in statuses)
-    lag_s = np.array([lag for _, lag in got[5:]]) / 1e9  # after the history catch-up
-    assert np.percentile(lag_s, 95) < 0.5, np.percentile(lag_s, 95)
+    # poses published before the subscriber linked up arrive late, from the cache; once the
+    # stream is live (the first pose under 0.1 s) the delivery latency stays bounded
+    lag_s = np.array([lag for _, lag in got]) / 1e9
+    live = int(np.argmax(lag_s < 0.1))
+    assert lag_s[live] < 0.1, lag_s
+    assert np.percentile(lag_s[live:], 95) < 0.5, np.percentile(lag_s[live:], 95)
