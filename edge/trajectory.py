@@ -114,8 +114,12 @@ def read_tum(path: str | Path) -> Trajectory:
                 raise TrajectoryError(path, f"line {lineno}: {exc}") from None
             if not all(np.isfinite(vals)):
                 raise TrajectoryError(path, f"line {lineno}: non-finite value")
-            if np.linalg.norm(vals[3:]) < 1e-12:
+            with np.errstate(over="ignore"):
+                qnorm = float(np.linalg.norm(vals[3:]))
+            if qnorm < 1e-12:
                 raise TrajectoryError(path, f"line {lineno}: zero quaternion")
+            if not np.isfinite(qnorm) or max(abs(v) for v in vals) > 1e150:
+                raise TrajectoryError(path, f"line {lineno}: value out of range")
             if t_list and t <= t_list[-1]:
                 raise TrajectoryError(
                     path, f"line {lineno}: timestamp {parts[0]} is not after the previous one"

@@ -90,3 +90,11 @@ def test_out_of_range_timestamps_are_one_line_errors(tmp_path: Path) -> None:
         path.write_text(f"{t} 0 0 0 0 0 0 1\n")
         with pytest.raises(TrajectoryError, match=r"line 1: timestamp .* is out of range"):
             read_tum(path)
+
+
+def test_huge_values_are_refused_not_turned_into_nan(tmp_path: Path) -> None:
+    # found by the fuzz suite: a quaternion of 1e308 overflowed its norm and became NaN
+    path = tmp_path / "t.txt"
+    path.write_text("1.0 0 0 0 1e308 1e308 0 1\n")
+    with pytest.raises(TrajectoryError, match="line 1: value out of range"):
+        read_tum(path)
