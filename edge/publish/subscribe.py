@@ -7,12 +7,16 @@
 
 Callbacks run on a zenoh thread: keep them short (hand work to a queue).
 
-Nothing lost at the start: the subscriber is a zenoh-ext *advanced subscriber*. A device's pose
-publisher keeps its last poses in a cache (:data:`edge.publish.zenoh_pub.POSE_CACHE`); when the
-subscriber detects the publisher (also one that appears later, ``detect_late_publishers``) it
-fetches that history first and then the live stream, in order; heartbeats let it recover poses
-lost in transit. So a listener started before the device receives every pose from seq 0, and
-one started late receives the cached ones first.
+Nothing lost at the start: a device's pose publisher keeps its last poses in a cache
+(:data:`edge.publish.zenoh_pub.POSE_CACHE`). For each device, once its liveliness token
+``edge/<id>`` arrives, the subscription declares a zenoh-ext *advanced subscriber* that fetches
+that history first and then the live stream, in order; heartbeats let it recover poses lost in
+transit (a router that died and came back). If the first pose it sees is still not seq 0 (a
+live pose overtook the history at first contact), a gap fill asks the device for the earlier
+ones (``edge/<id>/pose?since=0;until=...``) and delivers everything in seq order. So a listener
+started before the device receives every pose from seq 0, and one started late receives the
+cached ones first. Poses whose device token was never seen are not delivered (undecodable ones
+are still reported).
 
 Honest counting: ``missed`` is, per device, the number of seqs up to the highest received that
 never arrived, counting the ones *before the first received* (a device's first seq is 0). A
