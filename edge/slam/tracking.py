@@ -15,6 +15,7 @@ returned only when tracking succeeded. When lost, every frame tries ``relocalize
 from __future__ import annotations
 
 import logging
+from collections import Counter
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,7 +24,7 @@ from edge.slam.frame import Frame
 from edge.slam.geometry import interpolate_pose, orthonormalize
 from edge.slam.keyframe import KeyFrame
 from edge.slam.keyframe_insertion import insert_keyframe, keyframe_context
-from edge.slam.keyframe_policy import need_new_keyframe
+from edge.slam.keyframe_policy import keyframe_wanted, need_new_keyframe
 from edge.slam.map import Map
 from edge.slam.matching import (
     TH_HIGH,
@@ -46,6 +47,10 @@ from edge.transforms import invert_T
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
+
+#: State changes kept for the run's summary; all are counted and logged. (A device running for
+#: days with intermittent losses must not grow this list without end.)
+MAX_STATE_CHANGES = 1000
 
 
 def _observations(frame: Frame, kps: NDArray[np.intp], slam_map: Map) -> PoseObservations:
@@ -77,7 +82,9 @@ class Tracker:
         self.last_reloc_index = -(10**9)
         self.lost_since: int | None = None
         self.last_T_cam_world: F64 | None = None
+        #: ``(frame index, message)`` of the first :data:`MAX_STATE_CHANGES` state changes.
         self.state_changes: list[tuple[int, str]] = []
+        self.n_state_changes = 0
         self._pending: list[Frame] = []
 
     # -- public ---------------------------------------------------------------------------
@@ -141,7 +148,9 @@ class Tracker:
             if event is not None or self.state is not before:
                 msg = event or f"{before.value} -> {self.state.value} at frame {frame.index}"
                 log.info("%s", msg)
-                self.state_changes.append((frame.index, msg))
+                self.n_state_changes += 1
+                if len(self.state_changes) < MAX_STATE_CHANGES:
+                    self.state_changes.append((frame.index, msg))
             n_match = int((frame.point_rows >= 0).sum())
             n_in = int(((frame.point_rows >= 0) & ~frame.outlier).sum())
             tracked = self.state is TrackingState.OK and frame.T_cam_world is not None
@@ -275,10 +284,13 @@ class Tracker:
         # two rounds suffice to seed the local-map search; the final optimisation (4 rounds)
         # re-tests every match and gives the labels
         res = self._optimize(frame, T_pred, rounds=2)
+        self._discard_outliers(frame)
         return res.n_inliers >= self.config.min_frame_inliers
 
     def _track_reference_keyframe(self, frame: Frame) -> bool:
         kf = self.ref_kf
+        if kf is not None and kf.id not in self.map.keyframes and self.map.keyframes:
+            kf = self.ref_kf = self.map.keyframes[max(self.map.keyframes)]  # it was culled
         if kf is None or self.last_T_cam_world is None:
             return False
         kps_kf = np.flatnonzero(kf.point_rows >= 0)
@@ -292,7 +304,26 @@ class Tracker:
             return False
         frame.point_rows[m.query] = rows[m.train]
         res = self._optimize(frame, self.last_T_cam_world)
+        self._discard_outliers(frame)
         return res.n_inliers >= self.config.min_frame_inliers
+
+    @staticmethod
+    def _discard_outliers(frame: Frame) -> None:
+        """Drop the matches the first optimisation rejected (as ORB-SLAM2 does).
+
+        That optimisation starts from a prediction and its matches were searched in a wide
+        window, so a rejected match is often simply wrong (a look-alike next to the predicted
+        position). Its keypoint and its point both go back to the local-map search, which
+        runs at the refined pose in a narrow window: it usually finds the point's own keypoint,
+        and a point that really moved is matched again when it is within that window (then
+        labelled outlier by the final optimisation). ORB-SLAM2 also keeps the rejected points
+        out of that search; here they stay in, because the points of a moving object are the
+        outlier labels the trainer needs. (BENCHMARKS.md, "Label quality": a quarter fewer
+        background outlier labels on easy_*; on the object 14% fewer in mono, more in stereo.)
+        """
+        bad = (frame.point_rows >= 0) & frame.outlier
+        frame.point_rows[bad] = -1
+        frame.outlier[bad] = False
 
     def _relocalize(self, frame: Frame) -> bool:
         rows = np.flatnonzero(self.map.points.alive[: self.map.points.size]).astype(np.int64)
@@ -320,28 +351,20 @@ class Tracker:
     def _update_reference_keyframe(self, frame: Frame) -> None:
         """The reference keyframe becomes the one sharing most inliers with the frame.
 
-        Candidates are the current reference's local window and the newest keyframes (the
-        keyframes that can share points with the frame); counting is vectorised per keyframe.
+        Every keyframe observing one of the frame's inlier points is counted (ORB-SLAM2's
+        ``UpdateLocalKeyFrames``), not only those near the previous reference: after a
+        relocalisation in an older part of the map, the reference must be a keyframe of that
+        part, or the next frame's reference-keyframe tracking fails and tracking alternates
+        between lost and relocalised (seen on bench.long_path, monocular).
         """
         kfs = self.map.keyframes
-        cands: dict[int, KeyFrame] = {}
-        if self.ref_kf is not None and self.ref_kf.id in kfs:
-            for k in self.map.local_keyframes(self.ref_kf, self.config.local_keyframes):
-                cands[k.id] = k
-        for kf_id in sorted(kfs)[-5:]:
-            cands[kf_id] = kfs[kf_id]
-        if not cands:
-            return
-        mark = np.zeros(self.map.points.capacity, bool)
-        mark[frame.point_rows[frame.inliers()]] = True
-        best, best_n = None, -1
-        for k in cands.values():
-            r = k.point_rows
-            n = int(mark[r[r >= 0]].sum())
-            if n > best_n:
-                best, best_n = k, n
-        if best is not None and best_n > 0:
-            self.ref_kf = best
+        obs = self.map.points.observations
+        counts: Counter[int] = Counter()
+        for r in frame.point_rows[frame.inliers()].tolist():
+            counts.update(obs[r].keys())
+        best = max(((n, k) for k, n in counts.items() if k in kfs), default=None)
+        if best is not None:
+            self.ref_kf = kfs[best[1]]
 
     def _track_local_map(self, frame: Frame) -> bool:
         assert frame.T_cam_world is not None
@@ -379,6 +402,8 @@ class Tracker:
             frames_since_relocalisation=frame.index - self.last_reloc_index,
         )
         if not need_new_keyframe(ctx):
+            if not ctx.mapping_idle and keyframe_wanted(ctx):
+                self.mapper.interrupt_ba()  # so that mapping can take the next one
             return False
         kf = insert_keyframe(frame, self.map, self.config)
         self.ref_kf = kf
