@@ -7,8 +7,8 @@ must either accept the input or raise an :class:`edge.errors.EdgeError` whose me
 line; any other exception is a bug. The per-example deadline (10 s, tests/fuzz/conftest.py)
 catches hangs. ``HYPOTHESIS_PROFILE=long`` runs 2,000 examples per test instead of 40.
 
-Not covered here: the model manifest (``edge.mask-model/1``, docs/mask_model.md), whose loader
-is written on the issue-9 branch and is not on this one.
+The model manifest (``edge.mask-model/1``, docs/mask_model.md) is fuzzed as damaged bytes and
+as a valid manifest with one field (top level or nested) replaced or removed.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from hypothesis import strategies as st
 from bench.suite_config import load_config
 from edge.calib.io import load_calibration, save_calibration
 from edge.errors import EdgeError
+from edge.mask.manifest import load_manifest
 from edge.publish.config import build_zenoh_config
 from edge.publish.messages import (
     MaskMessage,
@@ -46,6 +47,7 @@ from edge.record.writer import RecordingWriter
 from edge.sources.euroc import EurocReader
 from edge.sources.recording import RecordingReader
 from edge.trajectory import Trajectory, read_tum, write_tum
+from tests.edge.mask.tiny_model import write_tiny_model
 from tests.edge.stereo_fixtures import frames, rectified_calibration
 
 CAL = rectified_calibration(64, 48)
@@ -115,6 +117,7 @@ def _templates() -> Path:
         "runs: 2\ntimeout_s: 60\nout: results\nmethods:\n  edge-slam:\n    command: "
         "'{python} -m edge.cli --replay {sequence} --trajectory {output}'\n    align: se3\n"
         "sequences: [recordings/easy_car]\nmax_diff_s: 0.01\n")
+    write_tiny_model(root / "model", name="tiny", int8=False)
     (root / "zenoh.json5").write_text(
         '{\n  mode: "peer",\n  // a comment\n  connect: { endpoints: ["tcp/127.0.0.1:7447"] },'
         '\n  scouting: { multicast: { enabled: false } },\n}\n')
@@ -266,6 +269,27 @@ def test_mask_decoder(png: bytes, head: bytes | None) -> None:
     clean_outcome(lambda: decode_mask(png, head, "edge/cam0/mask"))
 
 
+# --- the model manifest -----------------------------------------------------------------------
+
+@st.composite
+def nested_swapped(draw: st.DrawFn, payload: bytes) -> bytes:
+    """A valid JSON document with one field one level down replaced by any JSON value."""
+    obj = json.loads(payload)
+    parents = [k for k in sorted(obj) if isinstance(obj[k], dict) and obj[k]]
+    parent = draw(st.sampled_from(parents))
+    key = draw(st.sampled_from(sorted(obj[parent])))
+    obj[parent][key] = draw(_json)
+    return json.dumps(obj).encode()
+
+
+@given(st.one_of(damaged(_template_bytes("model/tiny.json")),
+                 field_swapped(_template_bytes("model/tiny.json")),
+                 nested_swapped(_template_bytes("model/tiny.json"))))
+def test_model_manifest_loader(data: bytes) -> None:
+    for folder in _with_copy("model", "tiny.json", data):
+        clean_outcome(lambda f=folder: load_manifest(f / "tiny.json"))
+
+
 # --- the fuzzers themselves find what they should ---------------------------------------------
 
 def test_templates_are_valid_so_the_damage_is_what_is_tested() -> None:
@@ -277,6 +301,7 @@ def test_templates_are_valid_so_the_damage_is_what_is_tested() -> None:
     assert len(read_tum(root / "traj.txt")) == 3
     assert clean_outcome(lambda: load_config(root / "suite.yaml")) is None
     assert clean_outcome(lambda: build_zenoh_config(config_file=root / "zenoh.json5")) is None
+    assert clean_outcome(lambda: load_manifest(root / "model" / "tiny.json")) is None
     assert decode_pose(_POSE).seq == 7
     assert decode_status(_STATUS).seq == 3
     assert decode_mask(_MASK_PNG, _MASK_HEAD).mask.shape == (6, 8)
