@@ -32,7 +32,7 @@ from edge.mask.select import MaskChoice, add_mask_arguments, open_mask
 from edge.mask.writer import MaskWriter
 from edge.publish.cli_args import add_publish_arguments, publisher_from_args
 from edge.record.outlier_log import OutlierLogWriter
-from edge.runtime import EdgeRuntime, FrameResult, RuntimeConfig
+from edge.runtime import READ_AHEAD, EdgeRuntime, FrameResult, RuntimeConfig
 from edge.sources.base import StereoSource
 from edge.sources.camera_args import (
     add_camera_arguments,
@@ -130,14 +130,15 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
         f"{'already rectified' if rectifier.is_identity else 'rectified here'}) with "
         f"{'mono' if mono else 'stereo'} SLAM in {elapsed:.2f} s: "
         f"{n / elapsed if elapsed > 0 else 0.0:.1f} frames/s",
-        f"  tracked    {s['tracked']} / {n} frames ({pct:.1f} %)",
+        f"  tracked    {s['tracked']} / {n} frames ({pct:.1f} %) got a pose (tracked = "
+        f"estimated, not checked; accuracy is the ground-truth ATE)",
         f"  keyframes  {s['keyframes']}   map points {s['map_points']}   map id {s['map_id']}",
     ]
     if mask is not None:
         lines.append(f"  mask       {mask.label}")
-    lines.append("  time per stage (read..match run one frame ahead of tracking, in a worker "
-                 "thread; the mask in its own thread alongside extract, which includes "
-                 "mask_wait):")
+    lines.append("  time per stage (check..match run one frame ahead of tracking, in a worker "
+                 "thread; read = its wait for the reader thread on a replay; the mask in its "
+                 "own thread alongside extract, which includes mask_wait):")
     for name, mean in s["stage_ms"].items():
         median = s["stage_ms_median"][name]
         lines.append(f"    {name:<9} {mean:8.2f} ms/frame (median {median:.2f})")
@@ -150,13 +151,43 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
                  f"{mp['points_created']} points triangulated, {mp['points_culled']} culled")
     lines.append(f"  keyframes removed: {mp['keyframes_culled']} redundant, "
                  f"{mp['keyframes_forgotten']} oldest at the cap")
-    changes, n_changes = s["state_changes"], s["n_state_changes"]
-    lines.append(f"  state changes: {n_changes}")
-    for _, msg in changes[:20]:
-        lines.append(f"    {msg}")
-    if n_changes > 20:
-        lines.append(f"    ... and {n_changes - 20} more")
+    lines.extend(_blind_lines(s))
+    lines.extend(_state_change_lines(s))
     return "\n".join(lines)
+
+
+#: State changes listed one per line in the summary (all are counted).
+SUMMARY_CHANGES = 8
+
+
+def _counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+
+
+def _blind_lines(s: dict[str, Any]) -> list[str]:
+    """``no image information: 40 frames (black 40): black 1100-1139``, or nothing."""
+    counts: dict[str, int] = s.get("blind_frames", {})
+    total = sum(counts.values())
+    if not total:
+        return []
+    runs = s.get("blind_runs", [])
+    shown = ", ".join(f"{k} {a}" if a == b else f"{k} {a}-{b}" for k, a, b in runs[:6])
+    more = f", ... ({len(runs) - 6} more runs)" if len(runs) > 6 else ""
+    return [f"  no image information (not tracked): {total} frames ({_counts(counts)}): "
+            f"frames {shown}{more}"]
+
+
+def _state_change_lines(s: dict[str, Any]) -> list[str]:
+    """The state changes: how many of each kind, then the first few."""
+    changes = s["state_changes"]
+    counts: dict[str, int] = s.get("state_change_counts") or {"": len(changes)}
+    total = sum(counts.values())
+    kinds = _counts(counts) if "" not in counts else ""
+    lines = [f"  state changes: {total}" + (f" ({kinds})" if kinds else "")]
+    lines.extend(f"    {msg}" for _, msg in changes[:SUMMARY_CHANGES])
+    if total > SUMMARY_CHANGES:
+        lines.append(f"    ... and {total - SUMMARY_CHANGES} more")
+    return lines
 
 
 def _write_pose(traj: TumWriter | None, r: FrameResult) -> None:
@@ -236,7 +267,8 @@ def run(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         try:
             with tqdm(total=total, unit=" frames", mininterval=0.5, file=sys.stderr) as bar:
-                stream = runtime.process_stream(until_stopped(frames, stop))
+                stream = runtime.process_stream(  # a camera: no read-ahead (no stale frames)
+                    until_stopped(frames, stop), READ_AHEAD if args.replay is not None else 0)
                 for count, r in enumerate(stream, start=1):
                     _write_pose(traj, r)
                     for q in (*r.recovered, r):

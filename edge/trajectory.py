@@ -17,7 +17,8 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
-from edge.errors import TrajectoryError
+from edge.errors import InputError, TrajectoryError
+from edge.output_paths import check_output_file
 from edge.transforms import quat_xyzw_to_rotation, rotation_to_quat_xyzw
 
 
@@ -53,6 +54,9 @@ class Trajectory:
         return Trajectory(np.asarray(t_ns, dtype=np.int64), T[:, :3, 3].copy(), q)
 
 
+_MAX_ABS_SECONDS = Decimal(2**63 - 1) / 1_000_000_000
+
+
 def seconds_text_to_ns(text: str) -> int:
     """Exact conversion of a decimal seconds string (``"1403636579.763555584"``) to ns."""
     try:
@@ -61,6 +65,9 @@ def seconds_text_to_ns(text: str) -> int:
         raise ValueError(f"not a number: {text!r}") from exc
     if not value.is_finite():
         raise ValueError(f"not a finite number: {text!r}")
+    # int64 nanoseconds; the exponent test first keeps Decimal arithmetic from overflowing
+    if value.adjusted() > 10 or value.copy_abs() >= _MAX_ABS_SECONDS:
+        raise ValueError(f"timestamp {text!r} is out of range (|t| < 9.2e9 s)")
     return int((value * 1_000_000_000).to_integral_value())
 
 
@@ -82,6 +89,9 @@ def read_tum(path: str | Path) -> Trajectory:
     quaternion must be non-zero.
     """
     path = Path(path)
+    if path.is_dir():
+        raise TrajectoryError(path, "is a folder, not a trajectory file (TUM: t tx ty tz qx qy "
+                              "qz qw per line)")
     if not path.is_file():
         raise TrajectoryError(path, "no such trajectory file")
     t_list: list[int] = []
@@ -104,8 +114,12 @@ def read_tum(path: str | Path) -> Trajectory:
                 raise TrajectoryError(path, f"line {lineno}: {exc}") from None
             if not all(np.isfinite(vals)):
                 raise TrajectoryError(path, f"line {lineno}: non-finite value")
-            if np.linalg.norm(vals[3:]) < 1e-12:
+            with np.errstate(over="ignore"):
+                qnorm = float(np.linalg.norm(vals[3:]))
+            if qnorm < 1e-12:
                 raise TrajectoryError(path, f"line {lineno}: zero quaternion")
+            if not np.isfinite(qnorm) or max(abs(v) for v in vals) > 1e150:
+                raise TrajectoryError(path, f"line {lineno}: value out of range")
             if t_list and t <= t_list[-1]:
                 raise TrajectoryError(
                     path, f"line {lineno}: timestamp {parts[0]} is not after the previous one"
@@ -136,10 +150,19 @@ class TumWriter:
     An interrupted run leaves a valid file holding every pose written so far.
     """
 
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: IO[str] | None = self.path.open("w", encoding="utf-8")
+    def __init__(self, path: str | Path, option: str = "--trajectory") -> None:
+        """Create (truncate) ``path``, and its folder if needed.
+
+        Raises:
+            InputError: one line naming ``option`` (e.g. ``--trajectory``): the path is a
+                folder or cannot be written.
+        """
+        self.path = check_output_file(path, option, make_parents=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh: IO[str] | None = self.path.open("w", encoding="utf-8")
+        except OSError as exc:
+            raise InputError(self.path, f"{option}: cannot write: {exc.strerror}") from None
         self.count = 0
 
     def write(self, t_ns: int, T_world_cam: NDArray[np.float64]) -> None:

@@ -10,7 +10,8 @@ Layout (``DIR/mav0/...`` or ``DIR`` itself being ``mav0``)::
     mask0/data.csv, mask0/data/*.png                     optional (this project's addition): left
                                                          ground-truth dynamic masks, 0 / 255
 
-Left and right images are paired by equal timestamps (unpaired images are skipped and counted).
+Left and right images are paired by equal timestamps (unpaired images are skipped and counted);
+``reader[i]`` decodes the two PNGs at the same time, the right one in a worker thread.
 The calibration comes from the two ``sensor.yaml`` (``T_BS`` places each camera in the body
 frame): ``T_right_left = T_BS1⁻¹ · T_BS0``, ``T_body_left = T_BS0``. The pair counts as already
 rectified when it has no distortion, equal intrinsics and a pure -x baseline (within 1e-6).
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -35,9 +37,11 @@ from edge.calib.io import StereoRectification, is_rectified_pair
 from edge.errors import RecordingError
 from edge.record.euroc_writer import write_euroc
 from edge.sources.base import StereoSource
+from edge.sources.corrupt import SkipCounter, frames_skipping_corrupt
 from edge.sources.recording import imu_between
 from edge.transforms import invert_T, make_T, quat_xyzw_to_rotation
 from edge.types import CameraIntrinsics, StereoCalibration, StereoFrame
+from edge.yaml_errors import yaml_problem
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +99,8 @@ def load_sensor_yaml(path: Path) -> tuple[CameraIntrinsics, NDArray[np.float64]]
     if not path.is_file():
         raise RecordingError(path, "missing sensor.yaml")
     text = path.read_text(encoding="utf-8", errors="replace")
-    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("%YAML"))
+    # the %YAML directive is blanked, not dropped, so error line numbers stay the file's
+    text = "\n".join("" if ln.startswith("%YAML") else ln for ln in text.splitlines())
     try:
         doc = yaml.safe_load(text)
         res = [int(v) for v in doc["resolution"]]
@@ -104,8 +109,8 @@ def load_sensor_yaml(path: Path) -> tuple[CameraIntrinsics, NDArray[np.float64]]
         tbs = doc["T_BS"]
         T = np.asarray([float(v) for v in tbs["data"]], dtype=np.float64).reshape(
             int(tbs["rows"]), int(tbs["cols"]))
-    except yaml.YAMLError:
-        raise RecordingError(path, "not valid YAML") from None
+    except yaml.YAMLError as exc:
+        raise RecordingError(path, f"not valid YAML: {yaml_problem(exc)}") from None
     except KeyError as exc:
         raise RecordingError(path, f"missing key {exc}") from None
     except (TypeError, ValueError):
@@ -154,6 +159,7 @@ class EurocReader(StereoSource):
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        self._decoder: ThreadPoolExecutor | None = None
         mav0 = find_mav0(self.path)
         if mav0 is None:
             raise RecordingError(self.path, "not a EuRoC folder (no mav0/cam0/data.csv)")
@@ -172,6 +178,7 @@ class EurocReader(StereoSource):
         self.t_ns = np.asarray([t for t, _, _ in self._pairs], dtype=np.int64)
         self._masks = self._read_masks()
         self._gt = self._read_groundtruth(T_BS0)
+        self.skipped = SkipCounter()  # unreadable pairs skipped while iterating
         imu_rows = self._optional_rows(mav0 / "imu0" / "data.csv", 7)
         self._imu = None if imu_rows is None else (
             np.asarray([int(r[1][0]) for r in imu_rows], dtype=np.int64),
@@ -180,11 +187,18 @@ class EurocReader(StereoSource):
     def _cam_files(self, cam: str) -> dict[int, Path]:
         csv = self.mav0 / cam / "data.csv"
         files = {}
+        missing: list[int] = []
         for lineno, parts in read_csv_rows(csv, 2):
             f = self.mav0 / cam / "data" / parts[1]
             if not f.is_file():
-                raise RecordingError(csv, f"line {lineno}: frame file {f} does not exist")
+                missing.append(lineno)
+                continue
             files[int(parts[0])] = f
+        if missing:  # its pair is skipped (counted below with the unpaired ones)
+            log.warning("%s: %d listed image(s) missing (first at line %d); their pairs are "
+                        "skipped", csv, len(missing), missing[0])
+        if not files and missing:
+            raise RecordingError(csv, "no listed image exists")
         return files
 
     def _pair_images(self) -> list[tuple[int, Path, Path]]:
@@ -242,6 +256,13 @@ class EurocReader(StereoSource):
     def rectification(self) -> StereoRectification | None:
         return None
 
+    def ground_truth(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """``(t_ns (m,), T_world_cam (m, 4, 4))`` at the frames that have a ground-truth pose
+        (the left camera's, interpolated as ``reader[i].gt_T_world_cam``); no image is read."""
+        keep = [i for i, T in enumerate(self._gt) if T is not None]
+        T = np.asarray([self._gt[i] for i in keep], dtype=np.float64).reshape(-1, 4, 4)
+        return self.t_ns[keep].copy(), T
+
     def __len__(self) -> int:
         return len(self._pairs)
 
@@ -265,13 +286,21 @@ class EurocReader(StereoSource):
         mask = None if mask_file is None else np.asarray(self._image(mask_file, size) > 127)
         imu = None if self._imu is None else imu_between(
             *self._imu, int(self.t_ns[i - 1]) if i else None, t)
-        return StereoFrame(index=i, t_ns=t, left=self._image(lf, size),
-                           right=self._image(rf, size), imu=imu, gt_mask=mask,
-                           gt_T_world_cam=self._gt[i])
+        # The two PNGs decode at the same time (OpenCV releases the GIL while decoding).
+        if self._decoder is None:
+            self._decoder = ThreadPoolExecutor(1, thread_name_prefix="euroc-decode")
+        right = self._decoder.submit(self._image, rf, size)
+        left = self._image(lf, size)
+        return StereoFrame(index=i, t_ns=t, left=left, right=right.result(), imu=imu,
+                           gt_mask=mask, gt_T_world_cam=self._gt[i])
 
     def __iter__(self) -> Iterator[StereoFrame]:
-        for i in range(len(self)):
-            yield self[i]
+        """Every pair in order; an unreadable image skips its pair, counted in :attr:`skipped`
+        (see :mod:`edge.sources.corrupt`); ``reader[i]`` raises instead."""
+        return frames_skipping_corrupt(len(self), self.__getitem__, self.path, self.skipped)
 
     def close(self) -> None:
-        """Nothing is held open between frames."""
+        """Stop the decoding thread (no file is held open between frames); idempotent."""
+        if self._decoder is not None:
+            self._decoder.shutdown(wait=True)
+            self._decoder = None
