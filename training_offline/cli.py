@@ -113,7 +113,12 @@ class Bars:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from training_offline.pipeline import TrainerConfig, masks_for_recording, unique_names
+    from training_offline.pipeline import (
+        TrainerConfig,
+        TrainerError,
+        masks_for_recording,
+        unique_names,
+    )
 
     name = check_out(args.out)
     check_recordings(args.recordings)
@@ -131,11 +136,22 @@ def run(args: argparse.Namespace) -> int:
     bars = Bars()
     t0 = time.perf_counter()
     try:
-        results, keys = [], []
+        results, keys, skipped = [], [], []
         for rec, rname in zip(args.recordings, unique_names(args.recordings), strict=True):
-            res, key = masks_for_recording(rec, rname, work, cfg, bars)
+            try:
+                res, key = masks_for_recording(rec, rname, work, cfg, bars)
+            except TrainerError as e:
+                if len(args.recordings) == 1:
+                    raise
+                # one recording that teaches nothing does not spoil the others: say so, go on
+                print(f"{PROG}: warning: {e} (skipped)", file=sys.stderr)
+                skipped.append(str(rec))
+                continue
             results.append(res)
             keys.append(key)
+        if not results:
+            raise TrainerError(f"none of the {len(args.recordings)} recordings gave a mask "
+                               "(see the warnings above)")
         t_masks = time.perf_counter() - t0
         from training_offline.fit import fit
 
@@ -143,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
         t_train = time.perf_counter() - t0 - t_masks
         from training_offline.publish import publish_model
 
+        info = {**info, "skipped_recordings": skipped}
         manifest = publish_model(net, cfg, name, args.out, results, info, args.evaluate, work,
                                  argv=sys.argv, seconds={"masks": t_masks, "train": t_train})
     finally:
@@ -163,9 +180,12 @@ def run(args: argparse.Namespace) -> int:
           + f" and {args.out.with_suffix('.json')}")
     ev = manifest["metrics"].get("evaluation")
     if ev:
+        def num(v: float | None) -> str:
+            return "-" if v is None else f"{v:.3f}"
+
         for rname, m in ev.items():
-            print(f"  {rname}: IoU {m['iou_fp32']:.3f} (int8 {m.get('iou_int8', float('nan')):.3f})"
-                  f", false-positive area {100 * m['fp_area_fp32']:.2f} %")
+            print(f"  {rname}: IoU {num(m.get('iou_fp32'))} (int8 {num(m.get('iou_int8'))}), "
+                  f"false-positive area {100 * (m.get('fp_area_fp32') or 0.0):.2f} %")
     return 0
 
 

@@ -82,7 +82,7 @@ def evaluate(cfg: TrainerConfig, models: dict[str, Path], results: list[Recordin
             row[f"iou_{kind}"] = m["iou"]
             row[f"fp_area_{kind}"] = m["fp_area"]
         if row:
-            ev[rec.resolve().name] = row
+            ev[str(rec)] = row
     if ev:
         out["evaluation"] = ev
     return out
