@@ -177,13 +177,53 @@ def report(manifest: dict[str, Any]) -> str:
     return "\n".join(out)
 
 
+def model_table(manifest_path: Path, recordings: Sequence[Path]) -> str:
+    """IoU and false-positive area of a shipped model's fp32 and int8 files."""
+    import cv2
+
+    from edge.mask.manifest import load_manifest
+    from training_offline.dataset import normalise, resize_input
+    from training_offline.export import session
+
+    man = load_manifest(manifest_path)
+    raw = json.loads(manifest_path.read_text())
+    w, h = raw["input"]["width"], raw["input"]["height"]
+    mean, std = raw["normalisation"]["mean"], raw["normalisation"]["std"]
+    rows = ["| recording | size | IoU fp32 | IoU int8 | false-positive area fp32 | int8 |",
+            "|---|---|---|---|---|---|"]
+    files = {k: manifest_path.parent / v["path"] for k, v in raw["files"].items()}
+    sessions = {k: session(f) for k, f in files.items()}
+    del man
+    for rec in recordings:
+        res = {}
+        for kind, sess in sessions.items():
+            def predict(im: U8, s: Any = sess) -> NDArray[np.float32]:
+                x = normalise(resize_input(im, w, h)[None], mean, std)
+                pr = s.run(["prob_dynamic"], {"image": x})[0][0, 0]
+                return np.asarray(cv2.resize(pr, (im.shape[1], im.shape[0]),
+                                             interpolation=cv2.INTER_LINEAR), np.float32)
+            res[kind] = network_metrics(predict, rec, float(raw["threshold"]))
+        _, images, _ = ground_truth(rec)
+        size = f"{images[0].shape[1]}x{images[0].shape[0]}"
+        f32, i8 = res.get("fp32", {}), res.get("int8", {})
+        rows.append(f"| {rec} | {size} | {_f(f32.get('iou'))} | {_f(i8.get('iou'))} | "
+                    f"{_f(f32.get('fp_area'), True)} | {_f(i8.get('fp_area'), True)} |")
+    return "\n".join(rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.trainer_eval",
                                  description="The trainer's per-step figures against GT.")
     ap.add_argument("--work", type=Path)
     ap.add_argument("--manifest", type=Path, help="print the manifest's figures as markdown")
+    ap.add_argument("--model", type=Path,
+                    help="a manifest (models/NAME.json): measure its fp32 and int8 networks on "
+                         "the recordings (IoU, false-positive area) and print a markdown table")
     ap.add_argument("recordings", nargs="*", type=Path)
     args = ap.parse_args(argv)
+    if args.model is not None:
+        print(model_table(args.model, args.recordings))
+        return 0
     if args.manifest is not None:
         print(report(json.loads(args.manifest.read_text())))
         return 0

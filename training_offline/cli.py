@@ -115,9 +115,6 @@ def run(args: argparse.Namespace) -> int:
 
     from training_offline.pipeline import (
         TrainerConfig,
-        TrainerError,
-        masks_for_recording,
-        unique_names,
     )
 
     name = check_out(args.out)
@@ -135,6 +132,16 @@ def run(args: argparse.Namespace) -> int:
     work.mkdir(parents=True, exist_ok=True)
     bars = Bars()
     t0 = time.perf_counter()
+    from training_offline.workdir import WorkLock
+
+    with WorkLock(work):
+        return _train(args, cfg, name, work, bars, t0)
+
+
+def _train(args: argparse.Namespace, cfg: Any, name: str, work: Path, bars: Bars,
+           t0: float) -> int:
+    from training_offline.pipeline import TrainerError, masks_for_recording, unique_names
+
     try:
         results, keys, skipped = [], [], []
         for rec, rname in zip(args.recordings, unique_names(args.recordings), strict=True):

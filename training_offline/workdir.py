@@ -20,6 +20,34 @@ from typing import Any
 import numpy as np
 
 
+class WorkLock:
+    """An exclusive lock on a work folder (``WORK/.lock``): two trainers in one folder would
+    remove each other's half-written steps. Raises :class:`~edge.errors.InputError` at once
+    when another process holds it."""
+
+    def __init__(self, work: Path) -> None:
+        self.path = work / ".lock"
+        self._fh: Any = None
+
+    def __enter__(self) -> WorkLock:
+        import fcntl
+
+        from edge.errors import InputError
+
+        self._fh = self.path.open("a")
+        try:
+            fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._fh.close()
+            raise InputError(self.path.parent, "another edge-train is using this work folder; "
+                             "wait for it or give another --work") from None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fh is not None:
+            self._fh.close()
+
+
 def stable_key(*parts: Any) -> str:
     """sha256 (hex) of JSON-serialisable ``parts`` (keys sorted)."""
     blob = json.dumps(parts, sort_keys=True, default=str).encode("utf-8")

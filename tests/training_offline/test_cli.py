@@ -84,3 +84,14 @@ def test_slam_never_initialises(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert main([str(rec), "--out", str(tmp_path / "m.onnx"), "--runs", "1", "--work",
                  str(tmp_path / "w")]) == 2
     _one_error_line(capsys, "never initialised")
+
+
+def test_a_busy_work_folder_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                       ) -> None:
+    from training_offline.workdir import WorkLock
+
+    work = tmp_path / "w"
+    work.mkdir()
+    with WorkLock(work):
+        assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--work", str(work)]) == 2
+    _one_error_line(capsys, "another edge-train is using this work folder")
