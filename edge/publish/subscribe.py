@@ -126,7 +126,9 @@ class Subscription:
     """Live pose (and optionally status / presence) stream; :meth:`close` ends it.
 
     ``history``: first fetch what each device's pose cache holds (up to
-    :data:`HISTORY_SAMPLES`), also from devices that appear later; False: live poses only.
+    :data:`HISTORY_SAMPLES`), also from devices that appear later, recover poses lost in
+    transit (heartbeats) and fill a gap at first contact; False: live poses only (what is lost
+    is counted in ``missed``, nothing is fetched).
     """
 
     def __init__(
@@ -239,9 +241,10 @@ class Subscription:
         """
         hist = (ext.HistoryConfig(detect_late_publishers=True, max_samples=HISTORY_SAMPLES)
                 if self._history else None)
+        recovery = (ext.RecoveryConfig(periodic_queries=None, heartbeat=True)
+                    if self._history else None)
         sub = ext.declare_advanced_subscriber(
-            self._session, pose_key(device), self._pose, history=hist,
-            recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+            self._session, pose_key(device), self._pose, history=hist, recovery=recovery,
             subscriber_detection=True)
         # No sample-miss listener: ``missed`` is counted from the seqs, and a miss callback
         # that zenoh's background task fires while Python shuts down aborts the process.

@@ -150,7 +150,7 @@ def test_router_killed_and_restarted_mid_stream(tmp_path: Path) -> None:
         wait_ready(pub)
         received: list[tuple[float, int]] = []
         sub = subscribe_poses(lambda m: received.append((time.monotonic(), m.seq)),
-                              connect=[ep], mode="client", history=False)
+                              connect=[ep], mode="client")
         assert wait_until(lambda: len(received) > 100, 8.0), len(received)
         router.send_signal(signal.SIGKILL)
         router.wait(5)
