@@ -78,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--features", type=int, metavar="N",
                    help="ORB keypoints per image (default: 1200 at 752x480, scaled by area)")
     p.add_argument("--no-local-ba", action="store_true", help="skip local bundle adjustment")
+    p.add_argument("--sync-mapping", action="store_true",
+                   help="run local mapping inline after each keyframe instead of in its own "
+                        "thread: slower, but the same input always gives the same poses "
+                        "(for comparisons and debugging)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     add_camera_arguments(p)
     add_record_arguments(p)
@@ -242,6 +246,7 @@ def run(args: argparse.Namespace) -> int:
             }))
         traj = stack.enter_context(TumWriter(args.trajectory)) if args.trajectory else None
         config = RuntimeConfig(mono=args.mono, local_ba=not args.no_local_ba,
+                               threaded_mapping=not args.sync_mapping,
                                n_features=args.features,
                                fps=float(getattr(source, "rate_hz", None) or 20.0),
                                model_id=masks.model_id)

@@ -38,10 +38,10 @@ def test_recorded_camera_run_replays_to_the_same_poses(tmp_path: Path) -> None:
     assert main(["--camera", "usb", "--camera-index", str(video), "--calib", str(calib),
                  "--record", str(rec), "--record-encoding", "png",
                  "--trajectory", str(live_traj), "--no-publish", "--no-local-ba",
-                 "--mask", "none"]) == 0
+                 "--sync-mapping", "--mask", "none"]) == 0
     replay_traj = tmp_path / "replay.txt"
     assert main(["--replay", str(rec), "--trajectory", str(replay_traj), "--no-publish",
-                 "--no-local-ba", "--mask", "none"]) == 0
+                 "--no-local-ba", "--sync-mapping", "--mask", "none"]) == 0
 
     live, replay = read_tum(live_traj), read_tum(replay_traj)
     with open_replay(rec) as recorded:
