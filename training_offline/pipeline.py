@@ -69,7 +69,8 @@ class TrainerConfig:
     runs: int = 5
     jobs: int = 0  # 0: the number of CPU cores
     min_runs: int | None = None  # None: a majority of the runs
-    motion_px_1280: float = 1.5
+    motion_gap: int = 6  # frames over which an outlier's motion is checked
+    motion_px_1280: float = 3.0  # ... and the residual that counts as moving, at 1280 px wide
     windows: WindowParams = field(default_factory=lambda: WindowParams(pool=5,
                                                                         min_outliers_now=4))
     refine: RefineParams = field(default_factory=RefineParams)
@@ -167,6 +168,7 @@ def windows_step(hv: Harvest, hv_key: str, rec: Path, name: str, work: Path,
                  cfg: TrainerConfig, progress: Progress) -> tuple[NDArray[np.int64],
                                                               NDArray[np.bool_], str]:
     params = {"windows": dataclasses.asdict(cfg.windows), "motion_px_1280": cfg.motion_px_1280,
+              "motion_gap": cfg.motion_gap,
               "harvest": hv_key,
               "code": code_key("training_offline.windows", "training_offline.motion")}
     step = StepDir(work / "windows", name, stable_key("windows", params), params)
@@ -178,7 +180,7 @@ def windows_step(hv: Harvest, hv_key: str, rec: Path, name: str, work: Path,
     progress("windows", name, 0, 1)
     with _images(rec) as imgs:
         thr = cfg.motion_px_1280 * max(hv.width / 1280.0, 0.5)
-        moving = label_motion(hv, imgs.__getitem__, cfg.windows.gap, thr)
+        moving = label_motion(hv, imgs.__getitem__, cfg.motion_gap, thr)
     scores = score_windows(hv, cfg.windows, moving)
     dynamic = scores.dynamic()
     from training_offline.workdir import save_npz
