@@ -129,13 +129,12 @@ def step_metrics(work: Path, name: str, rec: Path) -> dict[str, Any]:
     return out
 
 
-def network_metrics(predict: Callable[[U8], NDArray[np.float32]], rec: Path, threshold: float
-                    ) -> dict[str, Any]:
-    """Mean IoU and false-positive area of a predictor (full image -> probability map)."""
+def network_metrics(segment: Callable[[U8], BoolMap], rec: Path) -> dict[str, Any]:
+    """Mean IoU and false-positive area of a segmenter (full grey image -> bool dynamic mask)."""
     gt, images, _ = ground_truth(rec)
     ious, fps = [], []
     for g, im in zip(gt, images, strict=True):
-        m = predict(im) > threshold
+        m = segment(im)
         if g is None:
             continue
         if g.any():
@@ -178,31 +177,24 @@ def report(manifest: dict[str, Any]) -> str:
 
 
 def model_table(manifest_path: Path, recordings: Sequence[Path]) -> str:
-    """IoU and false-positive area of a shipped model's fp32 and int8 files."""
-    import cv2
-
+    """IoU and false-positive area of a shipped model's fp32 and int8 files, measured through the
+    runtime's own provider (:class:`edge.mask.model.OnnxMask`: its resize, normalisation,
+    upsampling and threshold)."""
     from edge.mask.manifest import load_manifest
-    from training_offline.dataset import normalise, resize_input
-    from training_offline.export import session
+    from edge.mask.model import OnnxMask
+    from edge.types import StereoFrame
 
     man = load_manifest(manifest_path)
-    raw = json.loads(manifest_path.read_text())
-    w, h = raw["input"]["width"], raw["input"]["height"]
-    mean, std = raw["normalisation"]["mean"], raw["normalisation"]["std"]
+    providers = {kind: OnnxMask(man, precision=kind) for kind in man.files}
     rows = ["| recording | size | IoU fp32 | IoU int8 | false-positive area fp32 | int8 |",
             "|---|---|---|---|---|---|"]
-    files = {k: manifest_path.parent / v["path"] for k, v in raw["files"].items()}
-    sessions = {k: session(f) for k, f in files.items()}
-    del man
     for rec in recordings:
         res = {}
-        for kind, sess in sessions.items():
-            def predict(im: U8, s: Any = sess) -> NDArray[np.float32]:
-                x = normalise(resize_input(im, w, h)[None], mean, std)
-                pr = s.run(["prob_dynamic"], {"image": x})[0][0, 0]
-                return np.asarray(cv2.resize(pr, (im.shape[1], im.shape[0]),
-                                             interpolation=cv2.INTER_LINEAR), np.float32)
-            res[kind] = network_metrics(predict, rec, float(raw["threshold"]))
+        for kind, prov in providers.items():
+            def segment(im: U8, pv: OnnxMask = prov) -> BoolMap:
+                return np.asarray(pv.mask_for(StereoFrame(index=0, t_ns=0, left=im, right=im)),
+                                  bool)
+            res[kind] = network_metrics(segment, rec)
         _, images, _ = ground_truth(rec)
         size = f"{images[0].shape[1]}x{images[0].shape[0]}"
         f32, i8 = res.get("fp32", {}), res.get("int8", {})

@@ -78,11 +78,11 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
 
 
 def session(path: Path, threads: int = 1) -> ort.InferenceSession:
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = threads
-    so.inter_op_num_threads = 1
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+    """An ONNX Runtime session with the runtime's own settings (edge.mask.model)."""
+    from edge.mask.model import session_options
+
+    return ort.InferenceSession(str(path), session_options(threads),
+                                providers=["CPUExecutionProvider"])
 
 
 def onnx_infer(sess: ort.InferenceSession, images: Sequence[U8], p: TrainParams

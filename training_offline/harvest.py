@@ -188,18 +188,18 @@ def merge_runs(logs: list[list[OutlierLogFrame]], K: F64, width: int, height: in
     for i, fi in enumerate(index):
         cells, xs, ys, outl, run_of = [], [], [], [], []
         for r, by in enumerate(per_run):
-            rec = by.get(fi)
-            if rec is None or len(rec.entries) == 0:
+            record = by.get(fi)
+            if record is None or len(record.entries) == 0:
                 continue
-            f = rec
-            x = f.entries["x"].astype(np.float64)
-            y = f.entries["y"].astype(np.float64)
+            e = record.entries
+            x = e["x"].astype(np.float64)
+            y = e["y"].astype(np.float64)
             c = np.floor(y / grid_px).astype(np.int64) * cols + np.floor(x / grid_px).astype(
                 np.int64)
             cells.append(c)
             xs.append(x)
             ys.append(y)
-            outl.append(f.entries["inlier"] == 0)
+            outl.append(e["inlier"] == 0)
             run_of.append(np.full(c.shape[0], r, np.int64))
         if not cells:
             xy_out.append(np.zeros((0, 2), np.float32))

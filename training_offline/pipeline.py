@@ -47,6 +47,7 @@ from training_offline.workdir import (
     code_key,
     package_key,
     recording_fingerprint,
+    save_npz,
     stable_key,
     write_json,
 )
@@ -155,8 +156,6 @@ def harvest_step(rec: Path, name: str, fp: str, work: Path, cfg: TrainerConfig,
     logs, K, w, h = read_logs(paths)
     check_initialised(logs, rec)
     hv = merge_runs(logs, K, w, h, min_runs, default_grid_px(w))
-    from training_offline.workdir import save_npz
-
     save_npz(merged, **hv.to_arrays())
     tracked = int(hv.tracked().sum())
     step.finish({"frames": len(hv), "tracked": tracked, "points": int(hv.xy.shape[0]),
@@ -183,8 +182,6 @@ def windows_step(hv: Harvest, hv_key: str, rec: Path, name: str, work: Path,
         moving = label_motion(hv, imgs.__getitem__, cfg.motion_gap, thr)
     scores = score_windows(hv, cfg.windows, moving)
     dynamic = scores.dynamic()
-    from training_offline.workdir import save_npz
-
     save_npz(f, dynamic=dynamic, moving=moving, min_S=scores.min_S, boxes=scores.boxes,
              S=scores.S, fired=scores.fired)
     fired_frames = np.zeros(len(hv), bool)

@@ -109,13 +109,12 @@ def carry(mask: BoolMap, img_from: U8, img_to: U8, p: PropagateParams) -> BoolMa
 
 
 def grabcut_band(image: U8, warped: BoolMap, outer: BoolMap, iters: int) -> BoolMap:
-    """GrabCut where only the band between the eroded warped mask and ``outer`` is open."""
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
-    sure = cv2.erode(warped.astype(np.uint8), k, iterations=2) > 0
-    core = warped & ~sure
+    """GrabCut seeded by the warped mask (its eroded centre sure foreground), kept inside
+    ``outer``."""
+    if not warped.any():
+        return warped
     roi = grow(bbox(outer), 0.1, image.shape[1], image.shape[0])
-    mask = grabcut(image, warped, roi, iters) if sure.any() or core.any() else warped
-    return mask & outer
+    return grabcut(image, warped, roi, iters) & outer
 
 
 def propagate(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,

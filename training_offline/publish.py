@@ -46,8 +46,6 @@ def evaluate(cfg: TrainerConfig, models: dict[str, Path], results: list[Recordin
         from bench import trainer_eval
     except ImportError:  # bench is part of this distribution; keep the export usable anyway
         return {}
-    from training_offline.dataset import normalise, resize_input
-
     out: dict[str, Any] = {}
     steps = {}
     for r in results:
@@ -60,23 +58,17 @@ def evaluate(cfg: TrainerConfig, models: dict[str, Path], results: list[Recordin
         out["steps"] = steps
     sessions = {k: session(v) for k, v in models.items()}
 
-    def predictor(kind: str) -> Any:
-        s = sessions[kind]
+    p = train_params_of(cfg)
 
-        def f(im: np.ndarray) -> np.ndarray:
-            import cv2
-
-            x = normalise(resize_input(im, cfg.input_w, cfg.input_h)[None], 0.5, 0.25)
-            pr = s.run(["prob_dynamic"], {"image": x})[0][0, 0]
-            return np.asarray(cv2.resize(pr, (im.shape[1], im.shape[0]),
-                                         interpolation=cv2.INTER_LINEAR))
-        return f
+    def segmenter(kind: str) -> Any:
+        sess = sessions[kind]
+        return lambda im: onnx_infer(sess, [im], p)[0] > cfg.threshold
 
     ev: dict[str, Any] = {}
     for rec in evaluate_recs:
         row: dict[str, Any] = {}
         for kind in sessions:
-            m = trainer_eval.network_metrics(predictor(kind), rec, cfg.threshold)
+            m = trainer_eval.network_metrics(segmenter(kind), rec)
             if m["iou"] is None and m["fp_area"] is None:
                 continue
             row[f"iou_{kind}"] = m["iou"]
@@ -88,13 +80,17 @@ def evaluate(cfg: TrainerConfig, models: dict[str, Path], results: list[Recordin
     return out
 
 
+def train_params_of(cfg: TrainerConfig) -> Any:
+    from training_offline.fit import train_params
+
+    return train_params(cfg, cfg.steps_final)
+
+
 def publish_model(net: DeepLabLite, cfg: TrainerConfig, name: str, out: Path,
                   results: list[RecordingResult], info: dict[str, Any],
                   evaluate_recs: list[Path], work: Path, argv: list[str],
                   seconds: dict[str, float]) -> dict[str, Any]:
-    from training_offline.fit import train_params
-
-    p = train_params(cfg, cfg.steps_final)
+    p = train_params_of(cfg)
     fp32 = out
     export_fp32(net, p, fp32)
     frames = [im for r in results for im in all_frames(r)]
@@ -115,8 +111,6 @@ def publish_model(net: DeepLabLite, cfg: TrainerConfig, name: str, out: Path,
     lat_info: dict[str, Any] = {**lat, "threads": 1, "machine": machine()}
     metrics: dict[str, Any] = {"onnx_vs_torch_max_abs_diff": parity}
     metrics.update(evaluate(cfg, models, results, evaluate_recs, work))
-    from training_offline.workdir import file_sha256
-
     training = {
         "recordings": [{"path": str(r.path), "fingerprint_sha256": r.fingerprint,
                         "frames_sha256": _frames_sha(r.path), **r.summary}
@@ -128,7 +122,6 @@ def publish_model(net: DeepLabLite, cfg: TrainerConfig, name: str, out: Path,
     }
     man = manifest(name, fp32, int8, p, cfg.threshold, training, metrics, lat_info)
     write_json(out.with_suffix(".json"), man)
-    del file_sha256
     return man
 
 

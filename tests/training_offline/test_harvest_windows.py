@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -51,7 +53,7 @@ def test_outlier_majority_and_reference_run() -> None:
 def test_never_initialised_is_one_clear_error() -> None:
     runs = [[log_frame(i, np.zeros((0, 2)), np.zeros(0, bool), None) for i in range(3)]]
     with pytest.raises(HarvestError, match="never initialised in 1 run"):
-        check_initialised(runs, __import__("pathlib").Path("rec"))
+        check_initialised(runs, Path("rec"))
 
 
 def test_window_grid_scales_with_width() -> None:
