@@ -48,7 +48,9 @@ def test_a_stalled_subscriber_costs_the_publisher_nothing(tmp_path: Path) -> Non
     calls = np.array(summary["calls_s"])
     # a pose() call stays far below a frame period (33 ms at 30 Hz) on a shared, loaded
     # machine; the stall itself blocks only the subscriber's own thread
-    assert np.percentile(calls, 99) < 5e-3, np.percentile(calls, 99)
+    # a blocked publisher would block most calls once its queue fills: the median shows it,
+    # while a p99 bound measured machine load (it failed on a busy 2-core machine)
+    assert np.median(calls) < 5e-3, np.median(calls)
     assert calls.max() < 50e-3, calls.max()
     assert summary["counters"]["poses_sent"] == n
     c = sub.counters
@@ -87,7 +89,9 @@ def test_publisher_whose_subscriber_vanishes_goes_on(tmp_path: Path) -> None:
     assert got == list(range(len(got)))
     summary = json.loads((tmp_path / "pub.json").read_text())
     calls = np.array(summary["calls_s"])
-    assert np.percentile(calls, 99) < 5e-3, np.percentile(calls, 99)
+    # a blocked publisher would block most calls once its queue fills: the median shows it,
+    # while a p99 bound measured machine load (it failed on a busy 2-core machine)
+    assert np.median(calls) < 5e-3, np.median(calls)
     assert calls.max() < 50e-3, calls.max()
     assert summary["counters"]["poses_sent"] == n
     assert summary["counters"]["send_errors"] == 0
