@@ -62,9 +62,10 @@ def contact_sheet(tiles: list[U8], cols: int = 6, tile_w: int = 256) -> U8:
 
 
 def write_png(path: Path, image: U8) -> None:
-    tmp = path.with_name(path.name + ".part.png")
-    cv2.imwrite(str(tmp), image)
-    tmp.replace(path)
+    """The runtime's atomic PNG writer (edge.mask.writer)."""
+    from edge.mask.writer import write_png_atomic
+
+    write_png_atomic(path, image, "picture")
 
 
 def plot_curve(values: NDArray[np.float64], threshold: float, title: str,

@@ -15,7 +15,6 @@ Files are written to a temporary name and renamed, so an interrupted run leaves 
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import cv2
@@ -24,6 +23,7 @@ import numpy as np
 from edge.errors import InputError
 from edge.features.orb import OrbConfig, OrbExtractor
 from edge.mask.filter import dynamic_at
+from edge.mask.writer import write_png_atomic
 from edge.slam.frame import Frame
 from edge.types import BoolMask, GrayImage
 
@@ -69,17 +69,8 @@ class OverlayWriter:
         if index % self.every:
             return None
         img = self.render(left, mask, frame, index)
-        ok, data = cv2.imencode(".png", img)
-        if not ok:
-            raise InputError(self.folder, f"could not encode the overlay of frame {index}")
         final = self.folder / f"{index:06d}_{t_ns}.png"
-        tmp = self.folder / f".{final.name}.tmp"
-        try:
-            with open(tmp, "wb") as f:
-                f.write(data.tobytes())
-            os.replace(tmp, final)
-        except OSError as e:
-            raise InputError(final, f"cannot write the overlay: {e.strerror}") from e
+        write_png_atomic(final, img, "overlay")
         self.written += 1
         return final
 

@@ -33,6 +33,21 @@ def mask_file_name(t_ns: int) -> str:
     return f"{int(t_ns):0{NAME_DIGITS}d}.png"
 
 
+
+def write_png_atomic(final: Path, image: np.ndarray, what: str) -> None:
+    """Encode ``image`` as PNG and write it to ``final`` by a temporary file and a rename, so a
+    reader never sees half a file; one :class:`InputError` naming the file when it cannot."""
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise InputError(final, f"could not encode the {what}")
+    tmp = final.with_name(f".{final.name}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data.tobytes())
+        os.replace(tmp, final)
+    except OSError as e:
+        raise InputError(final, f"cannot write the {what}: {e.strerror}") from e
+
 class MaskWriter:
     """Writes ``<t_ns>.png`` masks (zero-padded names) into ``folder`` (created if needed).
 
@@ -59,16 +74,7 @@ class MaskWriter:
             if mask.shape != tuple(shape):
                 raise ValueError(f"mask {mask.shape} does not match the image {shape}")
             img = np.where(mask, np.uint8(255), np.uint8(0))
-        ok, data = cv2.imencode(".png", img)
-        if not ok:
-            raise InputError(self.folder, f"could not encode the mask of t_ns {t_ns}")
         final = self.folder / mask_file_name(t_ns)
-        tmp = self.folder / f".{final.name}.tmp"
-        try:
-            with open(tmp, "wb") as f:
-                f.write(data.tobytes())
-            os.replace(tmp, final)
-        except OSError as e:
-            raise InputError(final, f"cannot write the mask: {e.strerror}") from e
+        write_png_atomic(final, img, "mask")
         self.written += 1
         return final
