@@ -72,7 +72,7 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
         quant_pre_process(str(fp32), str(pre), skip_symbolic_shape=True)
         tmp = out.with_name(out.name + ".part")
         quantize_static(str(pre), str(tmp), _Calibration(calib),
-                        quant_format=QuantFormat.QDQ, per_channel=True,
+                        quant_format=QuantFormat.QDQ, per_channel=True, reduce_range=True,
                         activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
         os.replace(tmp, out)
 

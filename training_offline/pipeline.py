@@ -40,7 +40,13 @@ from training_offline.harvest import (
 )
 from training_offline.motion import label_motion
 from training_offline.propagate import PropagateParams, propagate_vote, select_anchors
-from training_offline.refine import Event, RefineParams, group_events, refine_event
+from training_offline.refine import (
+    Event,
+    RefineParams,
+    frames_at,
+    group_events,
+    refine_event,
+)
 from training_offline.windows import WindowParams, score_windows
 from training_offline.workdir import (
     StepDir,
@@ -70,7 +76,7 @@ class TrainerConfig:
     runs: int = 5
     jobs: int = 0  # 0: the number of CPU cores
     min_runs: int | None = None  # None: a majority of the runs
-    motion_gap: int = 6  # frames over which an outlier's motion is checked
+    motion_gap_at_30hz: int = 9  # frames over which an outlier's motion is checked (6 at 20 Hz)
     motion_px_1280: float = 3.0  # ... and the residual that counts as moving, at 1280 px wide
     windows: WindowParams = field(default_factory=lambda: WindowParams(pool=5,
                                                                         min_outliers_now=4))
@@ -167,7 +173,7 @@ def windows_step(hv: Harvest, hv_key: str, rec: Path, name: str, work: Path,
                  cfg: TrainerConfig, progress: Progress) -> tuple[NDArray[np.int64],
                                                               NDArray[np.bool_], str]:
     params = {"windows": dataclasses.asdict(cfg.windows), "motion_px_1280": cfg.motion_px_1280,
-              "motion_gap": cfg.motion_gap,
+              "motion_gap_at_30hz": cfg.motion_gap_at_30hz,
               "harvest": hv_key,
               "code": code_key("training_offline.windows", "training_offline.motion")}
     step = StepDir(work / "windows", name, stable_key("windows", params), params)
@@ -179,7 +185,8 @@ def windows_step(hv: Harvest, hv_key: str, rec: Path, name: str, work: Path,
     progress("windows", name, 0, 1)
     with _images(rec) as imgs:
         thr = cfg.motion_px_1280 * max(hv.width / 1280.0, 0.5)
-        moving = label_motion(hv, imgs.__getitem__, cfg.motion_gap, thr)
+        moving = label_motion(hv, imgs.__getitem__,
+                              frames_at(imgs.rate_hz, cfg.motion_gap_at_30hz), thr)
     scores = score_windows(hv, cfg.windows, moving)
     dynamic = scores.dynamic()
     save_npz(f, dynamic=dynamic, moving=moving, min_S=scores.min_S, boxes=scores.boxes,
@@ -215,15 +222,19 @@ def refine_step(hv: Harvest, dynamic: NDArray[np.int64], moving: NDArray[np.bool
     out = step.start()
     events = group_events(dynamic, cfg.windows.gap)
     anchors: dict[int, BoolMap] = {}
+    support: dict[int, int] = {}
     with _images(rec) as imgs:
         for k, ev in enumerate(events):
             progress("refine", name, k, len(events))
             refine_event(hv, imgs.__getitem__, ev, imgs.rate_hz, cfg.refine, moving)
-            for i, m in select_anchors(ev.masks, min_votes=2).items():
+            for i, m in select_anchors(ev.masks, min_votes=2, evidence=ev.evidence).items():
                 anchors[i] = anchors[i] | m if i in anchors else m
+                support[i] = support.get(i, 0) + ev.evidence.get(i, 0)
         progress("refine", name, len(events), len(events))
-        # and across events: one object seldom changes size much within a recording
-        anchors = select_anchors(anchors)
+        # and across events: one object seldom changes size much within a recording; of the
+        # groups of agreeing masks, the one on the SLAM's moving outliers
+        anchors = select_anchors(anchors, evidence=support,
+                                 min_evidence=cfg.refine.min_evidence)
         tiles = [masks_io.overlay(imgs[i], m, [ev.box_near(i) for ev in events
                                                if i in ev.masks], f"{name} #{i}")
                  for i, m in sorted(anchors.items())]
@@ -231,7 +242,8 @@ def refine_step(hv: Harvest, dynamic: NDArray[np.int64], moving: NDArray[np.bool
     write_json(out / "events.json", [
         {"central": ev.central, "boxes": {str(i): list(b) for i, b in ev.boxes.items()},
          "support": {str(i): s for i, s in ev.support.items()},
-         "refined_frames": sorted(ev.masks)} for ev in events])
+         "refined_frames": sorted(ev.masks),
+         "evidence": {str(i): n for i, n in sorted(ev.evidence.items())}} for ev in events])
     if tiles:
         masks_io.write_png(out / "refined.png", masks_io.contact_sheet(tiles))
     step.finish({"events": len(events), "anchor_frames": sorted(anchors)})

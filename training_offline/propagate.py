@@ -37,17 +37,21 @@ class PropagateParams:
     max_fit_growth: float = 1.03
 
 
-def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33, min_votes: int = 3
+def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33, min_votes: int = 3,
+                   evidence: dict[int, int] | None = None, min_evidence: int = 0
                    ) -> dict[int, BoolMap]:
-    """Keep the largest group of refined masks that agree with each other; drop the rest.
+    """Keep the group of refined masks that agree with each other and carry most evidence;
+    drop the rest.
 
     Two masks agree when their areas are within ``area_band`` times (an object's size changes
     little over a second; a partial mask at the motion onset, or one leaking into the
-    background, does not) and their centroids are within 1.5 object sizes. The group is the
-    one around the mask that agrees with most others (a consensus, so that half of the masks
-    may be wrong without pulling the choice their way); fewer than ``min_votes`` agreeing masks
-    are no object at all (a moving object is seen moving on several frames; a flow artefact at
-    an occlusion edge is not).
+    background, does not) and their centroids are within 1.5 object sizes. Each mask proposes
+    the group of masks that agree with it; fewer than ``min_votes`` agreeing masks are no
+    object at all (a moving object is seen moving on several frames; a flow artefact at an
+    occlusion edge is not). Of the groups left, the one whose masks hold most ``evidence``
+    (per frame: the SLAM's motion-verified outliers on the mask — what the windows found) wins,
+    and it must hold at least ``min_evidence``; without evidence, the largest group wins (a
+    consensus, so that half of the masks may be wrong without pulling the choice their way).
     """
     if len(masks) < min_votes:
         return {}
@@ -60,9 +64,17 @@ def select_anchors(masks: dict[int, BoolMap], area_band: float = 1.33, min_votes
     agree = (ratio <= area_band) & (ratio >= 1 / area_band) & (
         dist <= 1.5 * np.minimum(size[:, None], size[None, :]))
     votes = agree.sum(axis=1)
-    best = int(np.argmax(votes))
-    if votes[best] < min_votes:
-        return {}  # too few masks agree: no object, only noise
+    if evidence is None:
+        score = votes.astype(np.float64)
+    else:
+        ev = np.array([float(evidence.get(i, 0)) for i in keys])
+        # ties (no evidence anywhere) fall back to the consensus size
+        score = agree.astype(np.float64) @ ev + votes * 1e-3
+        score[agree.astype(np.float64) @ ev < min_evidence] = -1.0
+    score[votes < min_votes] = -1.0
+    best = int(np.argmax(score))
+    if score[best] < 0:
+        return {}  # too few masks agree (or they hold too little evidence): noise
     return {keys[j]: masks[keys[j]] for j in np.flatnonzero(agree[best])}
 
 

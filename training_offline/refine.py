@@ -7,13 +7,15 @@
 3. On the central frame and the frames around it (``±k``, ``k`` = 15 at 30 Hz, scaled with the
    rate), inside the box grown by a margin, the object is segmented class-agnostically (the paper
    uses COSNet; no pretrained weights are reachable here): dense DIS flow to frames ``gap`` and
-   ``2·gap`` later (earlier near the end), its residual against the static-world model
+   ``2·gap`` later and earlier (``gap`` = 4 frames at 30 Hz, scaled with the rate), its
+   residual against the static-world model
    (:mod:`training_offline.motion`), reliable pixels only; pixels moving in the majority of the
    pairs are the motion core; GrabCut, seeded by the core (probable foreground) and the box's
    border (background), snaps it to the object's edges.
 4. The motion check: a frame of an event whose core is too small, or that covers most of the box
    (the whole crop moves: a wrong camera model, not an object), gives no mask; an event with no
-   masked frame is dropped.
+   masked frame is dropped. Each mask keeps its evidence: the motion-verified SLAM outliers on
+   it, by which :func:`training_offline.propagate.select_anchors` chooses among the events.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ class RefineParams:
     """Parameters of the refine step (pixel sizes at 1280 px wide, scaled with the width)."""
 
     k_at_30hz: int = 15
-    gap: int = 3
+    gap_at_30hz: int = 4  # frames between the flow pairs (3 at 20 Hz): scaled with the rate
     margin: float = 0.3
     motion_px_1280: float = 1.5
     min_core_px_1280: int = 400
@@ -46,6 +48,7 @@ class RefineParams:
     max_frames_per_event: int = 9
     texture_quantile: float = 0.5
     tighten: float = 0.7
+    min_evidence: int = 8  # motion-verified SLAM outliers on the chosen masks, all together
 
 
 @dataclass
@@ -55,6 +58,8 @@ class Event:
     boxes: dict[int, tuple[int, int, int, int]]
     support: dict[int, int]
     masks: dict[int, BoolMap] = field(default_factory=dict)
+    #: per refined frame: the SLAM's motion-verified outliers inside its mask
+    evidence: dict[int, int] = field(default_factory=dict)
 
     @property
     def central(self) -> int:
@@ -128,9 +133,29 @@ def grow(box: tuple[int, int, int, int], margin: float, width: int, height: int
     return max(0, x0 - mx), max(0, y0 - my), min(width, x1 + mx), min(height, y1 + my)
 
 
+def frames_at(rate_hz: float, n_at_30hz: int) -> int:
+    """A frame count given at 30 Hz, at ``rate_hz`` (at least 1): the same time span."""
+    return max(1, round(n_at_30hz * rate_hz / 30.0))
+
+
+def evidence(mask: BoolMap, seeds: NDArray[np.floating], r: int) -> int:
+    """How many of ``seeds`` (``(m, 2)`` pixels: the SLAM's outliers whose motion a static
+    world cannot explain) lie on ``mask`` or within ``r`` px of it (keypoints sit on corners,
+    often right at the outline)."""
+    if seeds.shape[0] == 0 or not mask.any():
+        return 0
+    ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    near = cv2.dilate(mask.astype(np.uint8), ker) > 0
+    h, w = mask.shape
+    x = np.clip(np.rint(seeds[:, 0]).astype(int), 0, w - 1)
+    y = np.clip(np.rint(seeds[:, 1]).astype(int), 0, h - 1)
+    return int(near[y, x].sum())
+
+
 def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
                 roi: tuple[int, int, int, int], p: RefineParams,
-                seeds: NDArray[np.floating] | None = None) -> BoolMap | None:
+                seeds: NDArray[np.floating] | None = None,
+                rate_hz: float = 30.0) -> BoolMap | None:
     """The moving blob in the ROI of frame position ``i`` (full-image bool map): pixels that
     move in most measured pairs, cleaned, and of its connected parts the one holding most
     ``seeds`` (``(m, 2)`` pixels of moving SLAM points; the largest part without seeds).
@@ -146,7 +171,8 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
     seen = np.zeros_like(votes)
     rsum = np.zeros(votes.shape, np.float64)
     pairs = 0
-    for d in (p.gap, 2 * p.gap, -p.gap, -2 * p.gap):
+    gap = frames_at(rate_hz, p.gap_at_30hz)
+    for d in (gap, 2 * gap, -gap, -2 * gap):
         j = i + d
         if not 0 <= j < n or not tracked[j] or not tracked[i] or h.map_id[j] != h.map_id[i]:
             continue
@@ -248,7 +274,7 @@ def refine_event(h: Harvest, images: Callable[[int], U8], ev: Event, rate_hz: fl
         a = int(h.offsets[i])
         return xy[moving[a:a + xy.shape[0]]]
 
-    k = max(1, round(p.k_at_30hz * rate_hz / 30.0))
+    k = frames_at(rate_hz, p.k_at_30hz)
     c = ev.central
     scale = h.width / 1280.0
     min_core = p.min_core_px_1280 * scale * scale
@@ -259,7 +285,8 @@ def refine_event(h: Harvest, images: Callable[[int], U8], ev: Event, rate_hz: fl
     chosen = [i for i in order if (i - c) % step == 0][: p.max_frames_per_event]
     for i in chosen:
         box = grow(ev.box_near(i), p.margin, h.width, h.height)
-        core = motion_core(h, images, i, box, p, seeds_of(i))
+        seeds = seeds_of(i)
+        core = motion_core(h, images, i, box, p, seeds, rate_hz)
         if core is None:
             continue
         area = int(core.sum())
@@ -282,3 +309,4 @@ def refine_event(h: Harvest, images: Callable[[int], U8], ev: Event, rate_hz: fl
             mask = core
         if mask.sum() >= min_core:
             ev.masks[i] = mask
+            ev.evidence[i] = evidence(mask, seeds, r)

@@ -17,6 +17,8 @@ from training_offline.propagate import (
 from training_offline.refine import (
     Event,
     RefineParams,
+    evidence,
+    frames_at,
     group_events,
     merge_boxes,
     refine_event,
@@ -118,3 +120,39 @@ def test_refine_finds_nothing_where_nothing_moves() -> None:
     refine_event(hv, frames.__getitem__, ev, rate_hz=20.0, p=RefineParams(),
                  moving=np.zeros(0, bool))
     assert ev.masks == {}
+
+
+def _disc(cx: int, cy: int, r: int) -> np.ndarray:
+    ys, xs = np.mgrid[0:H, 0:W]
+    return (xs - cx) ** 2 + (ys - cy) ** 2 <= r * r
+
+
+def test_anchor_choice_follows_the_slams_moving_outliers_not_the_largest_group() -> None:
+    # four agreeing masks of a flow artefact (no moving SLAM outlier on them) against three
+    # agreeing masks of the object (the windows' outliers are on it): the object wins
+    artefact = {i: _disc(80, 60, 20) for i in (1, 2, 3, 4)}
+    obj = {i: _disc(400, 200, 40) for i in (10, 12, 14)}
+    masks = {**artefact, **obj}
+    ev = {**{i: 0 for i in artefact}, **{i: 15 for i in obj}}
+    assert sorted(select_anchors(masks)) == [1, 2, 3, 4]  # without evidence: the consensus
+    assert sorted(select_anchors(masks, evidence=ev)) == [10, 12, 14]
+    # a group must hold enough evidence, and enough agreeing masks, to be an object at all
+    assert select_anchors(masks, evidence=ev, min_evidence=46) == {}
+    assert select_anchors(obj, evidence={10: 99, 12: 99}, min_votes=4) == {}
+
+
+def test_evidence_counts_moving_outliers_on_or_near_the_mask() -> None:
+    m = _disc(300, 200, 30)
+    seeds = np.array([[300.0, 200.0], [329.0, 200.0], [333.0, 200.0], [500.0, 50.0]])
+    assert evidence(m, seeds, r=0) == 2
+    assert evidence(m, seeds, r=4) == 3  # a corner just outside the outline counts
+    assert evidence(m, np.zeros((0, 2)), r=4) == 0
+
+
+def test_frame_gaps_keep_their_time_span_at_any_rate() -> None:
+    assert frames_at(30.0, 15) == 15
+    assert frames_at(20.0, 15) == 10
+    assert frames_at(20.0, 4) == 3  # the refine pairs: 3 frames at 20 Hz, as tuned
+    assert frames_at(20.0, 9) == 6  # the outlier motion check: 6 frames at 20 Hz
+    assert frames_at(60.0, 4) == 8
+    assert frames_at(1.0, 4) == 1
