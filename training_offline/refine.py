@@ -227,9 +227,17 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
     return core
 
 
-def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int) -> BoolMap:
+#: GrabCut's cost grows with the crop's pixels (a close object at 1280x720 took seconds per
+#: call); larger crops are segmented at a lower resolution and the result scaled back
+GRABCUT_MAX_PX = 12_000
+
+
+def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int,
+            max_px: int | None = None) -> BoolMap:
     """GrabCut inside ``roi``: the core probable foreground, its eroded centre foreground, the
-    ROI's border background. Returns a full-image bool mask."""
+    ROI's border background. Returns a full-image bool mask. A crop of more than ``max_px``
+    pixels (default :data:`GRABCUT_MAX_PX`) is segmented scaled down to that size (sure labels
+    stay exact at full size)."""
     x0, y0, x1, y1 = roi
     h, w = image.shape
     gc = np.full((h, w), cv2.GC_BGD, np.uint8)
@@ -238,19 +246,31 @@ def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     sure = cv2.erode(core.astype(np.uint8), k) > 0
     gc[sure] = cv2.GC_FGD
-    bgd = np.zeros((1, 65), np.float64)
-    fgd = np.zeros((1, 65), np.float64)
     # crop with a small border so the model only sees the ROI's neighbourhood
     pad = 8
     cx0, cy0, cx1, cy1 = max(0, x0 - pad), max(0, y0 - pad), min(w, x1 + pad), min(h, y1 + pad)
-    crop = np.asarray(cv2.cvtColor(image[cy0:cy1, cx0:cx1], cv2.COLOR_GRAY2BGR), np.uint8)
     m = gc[cy0:cy1, cx0:cx1].copy()
     if not ((m == cv2.GC_FGD) | (m == cv2.GC_PR_FGD)).any() or not (
             (m == cv2.GC_BGD) | (m == cv2.GC_PR_BGD)).any():
         return core.copy()
-    cv2.grabCut(crop, m, None, bgd, fgd, iters, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]
+    crop = image[cy0:cy1, cx0:cx1]
+    ch, cw = m.shape
+    f = min(1.0, float(np.sqrt((max_px or GRABCUT_MAX_PX) / float(ch * cw))))
+    if f < 1.0:
+        sw, sh = max(8, round(cw * f)), max(8, round(ch * f))
+        crop = cv2.resize(crop, (sw, sh), interpolation=cv2.INTER_AREA)
+        m = cv2.resize(m, (sw, sh), interpolation=cv2.INTER_NEAREST)
+    bgr = np.asarray(cv2.cvtColor(np.ascontiguousarray(crop), cv2.COLOR_GRAY2BGR), np.uint8)
+    bgd = np.zeros((1, 65), np.float64)
+    fgd = np.zeros((1, 65), np.float64)
+    cv2.grabCut(bgr, m, None, bgd, fgd, iters, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]
+    fg = ((m == cv2.GC_FGD) | (m == cv2.GC_PR_FGD)).astype(np.uint8)
+    if f < 1.0:
+        fg = cv2.resize(fg, (cw, ch), interpolation=cv2.INTER_LINEAR)
+        fg[sure[cy0:cy1, cx0:cx1]] = 1
+        fg[gc[cy0:cy1, cx0:cx1] == cv2.GC_BGD] = 0
     out = np.zeros((h, w), bool)
-    out[cy0:cy1, cx0:cx1] = (m == cv2.GC_FGD) | (m == cv2.GC_PR_FGD)
+    out[cy0:cy1, cx0:cx1] = fg > 0
     return out
 
 
