@@ -258,15 +258,15 @@ def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int
     f = min(1.0, float(np.sqrt((max_px or GRABCUT_MAX_PX) / float(ch * cw))))
     if f < 1.0:
         sw, sh = max(8, round(cw * f)), max(8, round(ch * f))
-        crop = cv2.resize(crop, (sw, sh), interpolation=cv2.INTER_AREA)
-        m = cv2.resize(m, (sw, sh), interpolation=cv2.INTER_NEAREST)
+        crop = np.asarray(cv2.resize(crop, (sw, sh), interpolation=cv2.INTER_AREA), np.uint8)
+        m = np.asarray(cv2.resize(m, (sw, sh), interpolation=cv2.INTER_NEAREST), np.uint8)
     bgr = np.asarray(cv2.cvtColor(np.ascontiguousarray(crop), cv2.COLOR_GRAY2BGR), np.uint8)
     bgd = np.zeros((1, 65), np.float64)
     fgd = np.zeros((1, 65), np.float64)
     cv2.grabCut(bgr, m, None, bgd, fgd, iters, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]
     fg = ((m == cv2.GC_FGD) | (m == cv2.GC_PR_FGD)).astype(np.uint8)
     if f < 1.0:
-        fg = cv2.resize(fg, (cw, ch), interpolation=cv2.INTER_LINEAR)
+        fg = np.asarray(cv2.resize(fg, (cw, ch), interpolation=cv2.INTER_LINEAR), np.uint8)
         fg[sure[cy0:cy1, cx0:cx1]] = 1
         fg[gc[cy0:cy1, cx0:cx1] == cv2.GC_BGD] = 0
     out = np.zeros((h, w), bool)
