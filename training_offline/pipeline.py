@@ -39,13 +39,19 @@ from training_offline.harvest import (
     run_slam,
 )
 from training_offline.motion import label_motion
-from training_offline.propagate import PropagateParams, propagate_vote, select_anchors
+from training_offline.parallel import jobs_for
+from training_offline.propagate import (
+    PropagateParams,
+    propagate_vote_in,
+    select_anchors,
+    vote_sources,
+)
 from training_offline.refine import (
     Event,
     RefineParams,
     frames_at,
     group_events,
-    refine_event,
+    refine_events,
 )
 from training_offline.windows import WindowParams, score_windows
 from training_offline.workdir import (
@@ -211,7 +217,8 @@ def refine_step(hv: Harvest, dynamic: NDArray[np.int64], moving: NDArray[np.bool
                 win_key: str, rec: Path, name: str, work: Path, cfg: TrainerConfig,
                 progress: Progress) -> tuple[dict[int, BoolMap], list[Event], str]:
     params = {"refine": dataclasses.asdict(cfg.refine), "windows": win_key,
-              "code": code_key("training_offline.refine", "training_offline.motion")}
+              "code": code_key("training_offline.refine", "training_offline.motion",
+                               "training_offline.propagate")}
     step = StepDir(work / "refine", name, stable_key("refine", params), params)
     f = step.path / "anchors.npz"
     if step.done():
@@ -223,18 +230,17 @@ def refine_step(hv: Harvest, dynamic: NDArray[np.int64], moving: NDArray[np.bool
     events = group_events(dynamic, cfg.windows.gap)
     anchors: dict[int, BoolMap] = {}
     support: dict[int, int] = {}
+    progress("refine", name, 0, len(events))
+    refine_events(hv, rec, events, cfg.refine, moving, jobs_for(cfg.jobs, len(events)),
+                  lambda k: progress("refine", name, k, len(events)))
+    for ev in events:
+        for i, m in select_anchors(ev.masks, min_votes=2, evidence=ev.evidence).items():
+            anchors[i] = anchors[i] | m if i in anchors else m
+            support[i] = support.get(i, 0) + ev.evidence.get(i, 0)
+    # and across events: one object seldom changes size much within a recording; of the
+    # groups of agreeing masks, the one on the SLAM's moving outliers
+    anchors = select_anchors(anchors, evidence=support, min_evidence=cfg.refine.min_evidence)
     with _images(rec) as imgs:
-        for k, ev in enumerate(events):
-            progress("refine", name, k, len(events))
-            refine_event(hv, imgs.__getitem__, ev, imgs.rate_hz, cfg.refine, moving)
-            for i, m in select_anchors(ev.masks, min_votes=2, evidence=ev.evidence).items():
-                anchors[i] = anchors[i] | m if i in anchors else m
-                support[i] = support.get(i, 0) + ev.evidence.get(i, 0)
-        progress("refine", name, len(events), len(events))
-        # and across events: one object seldom changes size much within a recording; of the
-        # groups of agreeing masks, the one on the SLAM's moving outliers
-        anchors = select_anchors(anchors, evidence=support,
-                                 min_evidence=cfg.refine.min_evidence)
         tiles = [masks_io.overlay(imgs[i], m, [ev.box_near(i) for ev in events
                                                if i in ev.masks], f"{name} #{i}")
                  for i, m in sorted(anchors.items())]
@@ -262,16 +268,13 @@ def propagate_step(hv: Harvest, anchors: dict[int, BoolMap], ref_key: str, rec: 
         return masks_io.load_masks(f), step.key
     out = step.start()
     n = len(hv)
-    count = [0]
-    total = 2 * n * min(5, len(anchors))
-
-    def tick() -> None:
-        count[0] += 1
-        if count[0] % 10 == 0:
-            progress("propagate", name, count[0], total)
-
+    sources = 5
+    total = len(vote_sources(anchors, sources))
+    progress("propagate", name, 0, total)
+    masks = propagate_vote_in(rec, anchors, n, cfg.propagate, sources,
+                              jobs_for(cfg.jobs, total),
+                              lambda k: progress("propagate", name, k, total))
     with _images(rec) as imgs:
-        masks = propagate_vote(anchors, imgs.__getitem__, n, cfg.propagate, on_step=tick)
         picks = np.linspace(0, n - 1, min(n, 24)).round().astype(int)
         tiles = [masks_io.overlay(imgs[int(i)], masks.get(int(i)), [], f"{name} #{i}")
                  for i in picks]

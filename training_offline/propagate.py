@@ -15,11 +15,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from training_offline import parallel
 from training_offline.motion import flow
 from training_offline.refine import grabcut, grow, keep_touching
 
@@ -153,22 +155,21 @@ def propagate(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
     return {i: m for i, (_, m) in sorted(best.items())}
 
 
-def propagate_vote(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
-                   p: PropagateParams, sources: int = 5,
-                   on_step: Callable[[], None] | None = None) -> dict[int, BoolMap]:
-    """Carry each of up to ``sources`` anchors (spread over time) alone to every frame it
-    reaches, then give each frame the pixel-wise majority of the masks that reached it: the
-    drift of one long carry is outvoted by the others. Anchor frames keep their refined mask."""
-    if not anchors:
-        return {}
+def vote_sources(anchors: dict[int, BoolMap], sources: int) -> list[int]:
+    """Up to ``sources`` anchor frames spread over time, each carried alone."""
     keys = sorted(anchors)
-    pick = [keys[round(float(t))] for t in np.linspace(0, len(keys) - 1, min(sources, len(keys)))]
-    pick = sorted(set(pick))
+    pick = [keys[round(float(t))] for t in np.linspace(0, len(keys) - 1,
+                                                       min(sources, len(keys)))]
+    return sorted(set(pick))
+
+
+def vote(anchors: dict[int, BoolMap], carried: list[dict[int, BoolMap]]) -> dict[int, BoolMap]:
+    """Each frame's pixel-wise majority of the masks that reached it; anchor frames keep their
+    refined mask."""
     votes: dict[int, NDArray[np.int32]] = {}
     count: dict[int, int] = {}
-    for a in pick:
-        carried = propagate({a: anchors[a]}, images, n, p, on_step)
-        for i, m in carried.items():
+    for one in carried:
+        for i, m in one.items():
             if i not in votes:
                 votes[i] = np.zeros(m.shape, np.int32)
                 count[i] = 0
@@ -177,3 +178,40 @@ def propagate_vote(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: 
     out = {i: votes[i] * 2 > count[i] for i in votes}
     out.update(anchors)
     return {i: m for i, m in sorted(out.items()) if m.any()}
+
+
+def propagate_vote(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
+                   p: PropagateParams, sources: int = 5,
+                   on_step: Callable[[], None] | None = None) -> dict[int, BoolMap]:
+    """Carry each of up to ``sources`` anchors (spread over time) alone to every frame it
+    reaches, then give each frame the pixel-wise majority of the masks that reached it: the
+    drift of one long carry is outvoted by the others. Anchor frames keep their refined mask."""
+    if not anchors:
+        return {}
+    carried = [propagate({a: anchors[a]}, images, n, p, on_step)
+               for a in vote_sources(anchors, sources)]
+    return vote(anchors, carried)
+
+
+def _propagate_task(item: tuple[int, parallel.Packed]) -> dict[int, parallel.Packed]:
+    w = parallel.WORKER
+    a, mask = item
+    carried = propagate({a: parallel.unpack(mask)}, w["images"].__getitem__, w["n"], w["params"])
+    return parallel.pack_masks(carried)
+
+
+def propagate_vote_in(recording: Path, anchors: dict[int, BoolMap], n: int, p: PropagateParams,
+                      sources: int = 5, jobs: int = 1,
+                      on_source: Callable[[int], None] | None = None) -> dict[int, BoolMap]:
+    """:func:`propagate_vote` on a recording's images, the sources carried ``jobs`` at a time
+    in worker processes; ``on_source(k)`` after the k-th source."""
+    if not anchors:
+        return {}
+    items = [(a, parallel.pack(anchors[a])) for a in vote_sources(anchors, sources)]
+    carried = []
+    shared = {"n": n, "params": p}
+    for k, packed in enumerate(parallel.run_all(_propagate_task, items, recording, shared, jobs)):
+        carried.append(parallel.unpack_masks(packed))
+        if on_source is not None:
+            on_source(k + 1)
+    return vote(anchors, carried)

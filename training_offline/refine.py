@@ -22,11 +22,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from training_offline import parallel
 from training_offline.harvest import Harvest
 from training_offline.motion import PairGeometry, choose_model, dense_motion
 
@@ -330,3 +332,25 @@ def refine_event(h: Harvest, images: Callable[[int], U8], ev: Event, rate_hz: fl
         if mask.sum() >= min_core:
             ev.masks[i] = mask
             ev.evidence[i] = evidence(mask, seeds, r)
+
+
+def _refine_task(ev: Event) -> tuple[dict[int, parallel.Packed], dict[int, int]]:
+    w = parallel.WORKER
+    images = w["images"]
+    refine_event(w["harvest"], images.__getitem__, ev, images.rate_hz, w["params"], w["moving"])
+    return parallel.pack_masks(ev.masks), dict(ev.evidence)
+
+
+def refine_events(h: Harvest, recording: Path, events: list[Event], p: RefineParams,
+                  moving: NDArray[np.bool_], jobs: int = 1,
+                  on_done: Callable[[int], None] | None = None) -> None:
+    """:func:`refine_event` for every event, ``jobs`` at a time in worker processes (each
+    reads the recording's images itself); ``on_done(k)`` after the k-th event."""
+    shared = {"harvest": h, "params": p, "moving": moving}
+    for k, (ev, (masks, evid)) in enumerate(zip(
+            events, parallel.run_all(_refine_task, events, recording, shared, jobs),
+            strict=True)):
+        ev.masks = parallel.unpack_masks(masks)
+        ev.evidence = evid
+        if on_done is not None:
+            on_done(k + 1)
