@@ -60,13 +60,15 @@ def _moving_flags(seq: Path, n: int) -> list[bool]:
         return [False] * n
 
 
-def measure(seq: Path, spec: str, precision: str = "auto") -> MaskQuality:
-    """Run mask ``spec`` over ``seq`` and compare every frame with its ground-truth mask."""
+def measure(seq: Path, spec: str, precision: str = "auto", margin: float = 0.0) -> MaskQuality:
+    """Run mask ``spec`` over ``seq`` and compare every frame with its ground-truth mask (the
+    provider's own masks: ``margin`` 0, not the runtime's default margin for networks)."""
     import time
 
     with open_replay(seq) as src:
         rect = Rectifier(src.calibration, src.rectification)
-        choice = open_mask(spec, recording=seq, camera=rect.camera, precision=precision)
+        choice = open_mask(spec, recording=seq, camera=rect.camera, precision=precision,
+                           margin=margin)
         inter = union = inter_mv = union_mv = 0
         fp: list[float] = []
         n = 0

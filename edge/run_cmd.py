@@ -146,8 +146,9 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
     for name, mean in s["stage_ms"].items():
         median = s["stage_ms_median"][name]
         lines.append(f"    {name:<9} {mean:8.2f} ms/frame (median {median:.2f})")
-    if mask is not None and isinstance(mask.provider, OnnxMask):
-        parts = ", ".join(f"{k} {v:.2f}" for k, v in mask.provider.times.mean_ms().items())
+    net = getattr(mask.provider, "inner", mask.provider) if mask is not None else None
+    if isinstance(net, OnnxMask):
+        parts = ", ".join(f"{k} {v:.2f}" for k, v in net.times.mean_ms().items())
         lines.append(f"    mask stages: {parts} ms/frame (mean)")
     mp = s["mapping"]
     lines.append(f"  local mapping: {mp['keyframes']} keyframes, {mp['ba_runs']} local BAs "
@@ -229,7 +230,8 @@ def run(args: argparse.Namespace) -> int:
         rectifier = Rectifier(source.calibration, source.rectification)
         cam = rectifier.camera
         masks = open_mask(args.mask, recording=args.replay, camera=cam,
-                          precision=args.mask_precision, threads=args.mask_threads)
+                          precision=args.mask_precision, threads=args.mask_threads,
+                          margin=args.mask_margin)
         publisher = publisher_from_args(args)
         stack.callback(publisher.close)
         recorder = recorder_from_args(args, source)

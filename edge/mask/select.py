@@ -8,6 +8,8 @@
     --mask lk             the geometric baseline (rotation-compensated Lucas-Kanade flow)
     --mask DIR            a folder of <t_ns>.png masks
 
+``--mask-margin PX`` grows the masks before keypoints are dropped (:mod:`edge.mask.margin`;
+default 20 px at 1280 wide for a network, 0 for the others).
 ``--mask-precision auto|fp32|int8`` picks the network's file (auto: a timed probe at start-up);
 naming ``FILE.int8.onnx`` means int8. Every check (manifest, sha256, the graph's input and
 output) happens here, before the first frame; a problem is one :class:`edge.errors.InputError`.
@@ -26,6 +28,7 @@ from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
 from edge.mask.lk import LucasKanadeMask
 from edge.mask.manifest import DEFAULT_MANIFEST, load_manifest, manifest_path_for
+from edge.mask.margin import NETWORK_MARGIN_1280, MarginMask
 from edge.mask.model import OnnxMask
 from edge.types import RectifiedCamera
 
@@ -44,6 +47,11 @@ def add_mask_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mask-precision", default="auto", choices=("auto", "fp32", "int8"),
                    help="network precision; auto times both at start-up and keeps the faster "
                         "(default %(default)s)")
+    p.add_argument("--mask-margin", type=float, default=None, metavar="PX",
+                   help="grow the mask by PX pixels (at 1280 px wide, scaled with the image) "
+                        "before dropping keypoints: corners on the object's outline move with "
+                        f"it (default {NETWORK_MARGIN_1280:g} for a network, 0 for gt, lk and "
+                        "DIR)")
     p.add_argument("--mask-threads", type=int, default=None, metavar="N",
                    help="ONNX Runtime threads (default: half the CPU cores, at least 1)")
 
@@ -82,12 +90,28 @@ def _network(manifest: Path, precision: str, threads: int, named: Path | None) -
 
 
 def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
-              precision: str = "auto", threads: int | None = None) -> MaskChoice:
-    """The provider ``--mask spec`` names (see the module docstring).
+              precision: str = "auto", threads: int | None = None,
+              margin: float | None = None) -> MaskChoice:
+    """The provider ``--mask spec`` names (see the module docstring), its masks grown by
+    ``margin`` px at 1280 wide (None: the default of its kind).
 
     Raises:
         InputError: (or a subclass) for anything unusable, in one line naming what to do.
     """
+    if margin is not None and not (margin >= 0 and margin < float("inf")):
+        raise InputError(None, f"--mask-margin must be a number of pixels >= 0, got {margin}")
+    choice = _open_mask(spec, recording=recording, camera=camera, precision=precision,
+                        threads=threads)
+    px = margin if margin is not None else (
+        NETWORK_MARGIN_1280 if isinstance(choice.provider, OnnxMask) else 0.0)
+    if px == 0 or isinstance(choice.provider, NullMask):
+        return choice
+    return MaskChoice(MarginMask(choice.provider, px), choice.model_id,
+                      f"{choice.label}, margin {px:g} px at 1280 wide")
+
+
+def _open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
+               precision: str, threads: int | None) -> MaskChoice:
     n_threads = threads if threads is not None else max(1, (os.cpu_count() or 2) // 2)
     if n_threads < 1:
         raise InputError(None, f"--mask-threads must be at least 1, got {n_threads}")

@@ -1,0 +1,53 @@
+"""``--mask-margin PX``: a provider's masks grown by a margin before keypoints are dropped.
+
+A keypoint is a corner: one on the object's outline is formed by the object and the background
+together, and its descriptor (a 31 px patch) sees both, so it moves with the object. A network's
+mask also tends to stop a few pixels inside the outline. Growing the mask by a margin drops those
+keypoints too (measured in BENCHMARKS.md, "the mask margin"); the static background loses only
+the keypoints next to the object.
+
+The margin is given in pixels at 1280 px wide and scaled with the image width. The grown mask is
+the one the SLAM uses, so it is also what ``--save-masks`` writes and what is published.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from edge.errors import InputError
+from edge.mask.base import MaskProvider
+from edge.types import BoolMask, StereoFrame
+
+#: the default margin of a network's masks, px at 1280 wide (12 px at 752)
+NETWORK_MARGIN_1280 = 20.0
+
+
+def margin_px(px_at_1280: float, width: int) -> int:
+    """The margin in pixels of an image ``width`` wide."""
+    return max(0, round(px_at_1280 * width / 1280.0))
+
+
+class MarginMask:
+    """``inner``'s masks dilated by ``px_at_1280`` (scaled to each frame's width)."""
+
+    def __init__(self, inner: MaskProvider, px_at_1280: float) -> None:
+        if not np.isfinite(px_at_1280) or px_at_1280 < 0:
+            raise InputError(None, f"--mask-margin must be a number of pixels >= 0, "
+                                   f"got {px_at_1280}")
+        self.inner = inner
+        self.px_at_1280 = float(px_at_1280)
+        self._kernels: dict[int, np.ndarray] = {}
+
+    def mask_for(self, frame: StereoFrame) -> BoolMask | None:
+        mask = self.inner.mask_for(frame)
+        if mask is None or not mask.any():
+            return mask
+        r = margin_px(self.px_at_1280, mask.shape[1])
+        if r == 0:
+            return mask
+        ker = self._kernels.get(r)
+        if ker is None:
+            ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+            self._kernels[r] = ker
+        return np.asarray(cv2.dilate(mask.view(np.uint8), ker), np.uint8) > 0

@@ -1,0 +1,87 @@
+"""``--mask-margin``: masks grown by a margin (px at 1280 wide) before keypoints are dropped."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from edge.errors import InputError
+from edge.mask.margin import MarginMask, margin_px
+from edge.mask.model import OnnxMask
+from edge.mask.select import open_mask
+from edge.types import BoolMask, RectifiedCamera, StereoFrame
+from tests.edge.mask.tiny_model import write_tiny_model
+
+
+class _Square:
+    """A known mask: one dynamic pixel block."""
+
+    def __init__(self, h: int, w: int) -> None:
+        self.m = np.zeros((h, w), bool)
+        self.m[40:50, 60:70] = True
+
+    def mask_for(self, frame: StereoFrame) -> BoolMask | None:
+        return self.m.copy()
+
+
+def _frame(h: int, w: int) -> StereoFrame:
+    img = np.zeros((h, w), np.uint8)
+    return StereoFrame(index=0, t_ns=0, left=img, right=img)
+
+
+def test_the_margin_grows_the_mask_by_its_radius_scaled_with_the_width() -> None:
+    h, w = 120, 640  # half of 1280: 20 px at 1280 is 10 px here
+    out = MarginMask(_Square(h, w), 20.0).mask_for(_frame(h, w))
+    assert out is not None and out.dtype == np.bool_
+    assert out[40:50, 60:70].all()
+    assert out[45, 60 - 10] and not out[45, 60 - 11]  # 10 px left of the block, not 11
+    assert out[50 + 9, 65] and not out[50 + 11, 65]
+    assert not out[40 - 8, 60 - 8]  # the corner grows round, not square
+    assert margin_px(20.0, 1280) == 20 and margin_px(20.0, 752) == 12
+
+
+def test_no_mask_and_an_empty_mask_pass_through() -> None:
+    class _Empty:
+        def mask_for(self, frame: StereoFrame) -> BoolMask | None:
+            return np.zeros((10, 10), bool)
+
+    class _None:
+        def mask_for(self, frame: StereoFrame) -> BoolMask | None:
+            return None
+
+    assert not MarginMask(_Empty(), 20).mask_for(_frame(10, 10)).any()  # type: ignore[union-attr]
+    assert MarginMask(_None(), 20).mask_for(_frame(10, 10)) is None
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf")])
+def test_a_bad_margin_is_one_clear_error(bad: float) -> None:
+    with pytest.raises(InputError, match="--mask-margin"):
+        MarginMask(_Square(10, 10), bad)
+    cam = RectifiedCamera(width=128, height=96, fx=100.0, fy=100.0, cx=64.0, cy=48.0,
+                          baseline_m=0.1)
+    with pytest.raises(InputError, match="--mask-margin"):
+        open_mask("none", recording=None, camera=cam, margin=bad)
+
+
+def test_a_network_gets_the_default_margin_and_the_others_none(tmp_path: Path) -> None:
+    path = write_tiny_model(tmp_path)
+    cam = RectifiedCamera(width=128, height=96, fx=100.0, fy=100.0, cx=64.0, cy=48.0,
+                          baseline_m=0.1)
+    net = open_mask(str(path), recording=None, camera=cam)
+    assert isinstance(net.provider, MarginMask) and isinstance(net.provider.inner, OnnxMask)
+    assert "margin 20 px" in net.label
+    raw = open_mask(str(path), recording=None, camera=cam, margin=0)
+    assert isinstance(raw.provider, OnnxMask)
+    lk = open_mask("lk", recording=None, camera=cam)
+    assert not isinstance(lk.provider, MarginMask)
+    grown = open_mask("lk", recording=None, camera=cam, margin=8)
+    assert isinstance(grown.provider, MarginMask) and "margin 8 px" in grown.label
+    # the grown network mask covers the raw one and more
+    img = np.full((96, 128), 40, np.uint8)
+    img[:, :40] = 210
+    f = StereoFrame(index=0, t_ns=0, left=img, right=img)
+    a, b = raw.provider.mask_for(f), net.provider.mask_for(f)
+    assert a is not None and b is not None
+    assert (b >= a).all() and b.sum() > a.sum()
