@@ -81,3 +81,37 @@ def test_rerun_reuses_finished_steps(trained: tuple[Path, Path, Path, float],
     assert {p: p.stat().st_mtime_ns for p in marks} == before
     assert again < first
     assert "trained car-" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_requantise_makes_a_loadable_int8_and_keeps_the_manifest_honest(
+        trained: tuple[Path, Path, Path, float], tmp_path: Path) -> None:
+    from edge.mask.manifest import load_manifest
+    from edge.mask.model import OnnxMask
+    from training_offline.requantise import main as requantise_main
+
+    rec, out, _, _ = trained
+    folder = tmp_path / "m"
+    shutil.copytree(out.parent, folder)
+    path = folder / "car.json"
+    man = json.loads(path.read_text())
+    man["metrics"].setdefault("evaluation", {})["elsewhere"] = {"iou_fp32": 0.5, "iou_int8": 0.4,
+                                                                "fp_area_int8": 0.1}
+    path.write_text(json.dumps(man))
+    fp32_sha = man["files"]["fp32"]["sha256"]
+    gt_rec = REC  # the same recording with its ground truth, to measure on
+    assert requantise_main([str(path), "--evaluate", str(gt_rec)]) == 0
+    new = json.loads(path.read_text())
+    assert new["files"]["fp32"]["sha256"] == fp32_sha and new["model_id"] == man["model_id"]
+    assert new["files"]["int8"]["sha256"] == file_sha256(folder / "car.int8.onnx")
+    ev = new["metrics"]["evaluation"]
+    assert ev["elsewhere"] == {"iou_fp32": 0.5}  # the old int8 figures described another file
+    row = ev["easy_car"]
+    assert abs(row["iou_fp32"] - row["iou_int8"]) < 0.05
+    net = OnnxMask(load_manifest(path), precision="int8")  # the runtime accepts it
+    assert net.precision == "int8"
+    # a changed fp32 file is refused, the model left as it was
+    (folder / "car.onnx").write_bytes((folder / "car.onnx").read_bytes() + b"\0")
+    before = path.read_text()
+    assert requantise_main([str(path)]) == 2
+    assert path.read_text() == before
