@@ -3,9 +3,10 @@
     python -m training_offline.requantise models/dynamic.json [--evaluate REC ...]
 
 For a model quantised by an older trainer: the int8 network is calibrated again on the frames of
-the training recordings the manifest lists (static QDQ, :func:`training_offline.export.export_int8`),
-its sha256, size and the latency of both files on this machine go into the manifest, and the
-recordings given to ``--evaluate`` are measured again (fp32 and int8). Evaluation figures of the
+the training recordings the manifest lists (static QDQ,
+:func:`training_offline.export.export_int8`), its sha256, size and the latency of both files on
+this machine go into the manifest, and the recordings given to ``--evaluate`` are measured again
+(fp32 and int8). Evaluation figures of the
 old int8 file that were not measured again are removed: they described another file. The fp32
 network, and so the model id, do not change.
 

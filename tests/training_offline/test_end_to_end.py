@@ -90,7 +90,7 @@ def test_requantise_makes_a_loadable_int8_and_keeps_the_manifest_honest(
     from edge.mask.model import OnnxMask
     from training_offline.requantise import main as requantise_main
 
-    rec, out, _, _ = trained
+    _, out, _, _ = trained
     folder = tmp_path / "m"
     shutil.copytree(out.parent, folder)
     path = folder / "car.json"
