@@ -24,6 +24,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from edge.errors import EdgeError
 from training_offline.export import (
     calibration_tensors,
@@ -58,7 +61,7 @@ def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
         raise EdgeError(f"{missing[0]}: a training recording of {manifest_path} is not here "
                         "(run from the folder the trainer ran in); its frames calibrate int8")
     p = _params(man)
-    frames = []
+    frames: list[NDArray[np.uint8]] = []
     for r in recs:
         with LeftImages(r) as imgs:
             frames.extend(imgs[i].copy() for i in range(len(imgs)))
@@ -83,8 +86,10 @@ def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
         for rec in evaluate:
             row = ev.setdefault(rec.name, {})
             for kind, sess in sessions.items():
-                m = trainer_eval.network_metrics(
-                    lambda im, s=sess: onnx_infer(s, [im], p)[0] > thr, rec)
+                def segment(im: NDArray[np.uint8], s: Any = sess) -> NDArray[np.bool_]:
+                    return np.asarray(onnx_infer(s, [im], p)[0] > thr, bool)
+
+                m = trainer_eval.network_metrics(segment, rec)
                 row[f"iou_{kind}"] = m["iou"]
                 row[f"fp_area_{kind}"] = m["fp_area"]
     man["metrics"]["int8_quantisation"] = (
