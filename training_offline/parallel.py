@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -77,7 +78,11 @@ def run_all(fn: Callable[[T], R], items: Iterable[T], recording: Path, shared: d
             WORKER["images"].close()
             WORKER.clear()
         return
-    ctx = multiprocessing.get_context("spawn")
+    # fork on Linux: "spawn" re-runs the caller's main module in every worker, and a script
+    # without an ``if __name__ == "__main__"`` guard then hung the pool (a worker died while
+    # starting and the pool waited for it); the workers set OpenCV to one thread, so no pool
+    # of the parent's is used after the fork
+    ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init,
                              initargs=(str(recording), shared)) as ex:
         yield from ex.map(fn, todo)

@@ -37,3 +37,24 @@ def test_jobs_never_exceed_the_tasks() -> None:
     assert parallel.jobs_for(1, 3) == 1
     assert parallel.jobs_for(4, 0) == 1
     assert parallel.jobs_for(0, 100) >= 1
+
+
+def test_a_caller_script_without_a_main_guard_does_not_hang_the_pool(tmp_path: Path) -> None:
+    # with "spawn" every worker re-ran such a script, died starting up, and the pool waited
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "from pathlib import Path\n"
+        "from training_offline import parallel\n"
+        "def f(i):\n"
+        "    return i * 2\n"
+        f"print(list(parallel.run_all(f, [1, 2, 3], Path({str(REC)!r}), {{}}, jobs=2)))\n")
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    out = subprocess.run([sys.executable, str(script)], cwd=root, capture_output=True,
+                         text=True, timeout=120, env=env, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "[2, 4, 6]"
