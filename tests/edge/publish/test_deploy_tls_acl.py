@@ -10,6 +10,7 @@ from __future__ import annotations
 import subprocess
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -94,3 +95,60 @@ def test_tls_without_a_client_certificate_is_refused(tmp_path: Path) -> None:
             open_session(conf, "no-cert")
     finally:
         stop(router)
+
+
+def _late_listener_behind_the_router(tmp_path: Path, zenoh_cache: int) -> tuple[list[int], Any]:
+    """cam0 publishes 30 poses through the mutual-TLS ACL router, then a listener connects
+    and subscribes (with history, the default): the seqs it got, and its counters."""
+    certs = tmp_path / "certs"
+    subprocess.run([str(DEPLOY / "make_test_certs.sh"), str(certs), "router", "cam0",
+                    "listener"], check=True, capture_output=True, timeout=60)
+    port = free_port()
+    router = spawn("router", "0", "--config",
+                   str(localise("router-tls-acl.json5", certs, port, tmp_path)))
+    device_conf = localise("device-tls.json5", certs, port, tmp_path)
+    listener_conf = localise("listener-tls.json5", certs, port, tmp_path)
+    got: list[int] = []
+    pub = sub = None
+    try:
+        wait_ready(router)
+        pub = ZenohPublisher.open(build_zenoh_config(config_file=device_conf), "cam0",
+                                  zenoh_cache=zenoh_cache)
+        for i in range(30):
+            pub.pose(1000 + i, "ok", 0, np.eye(4))
+        time.sleep(1.0)  # all 30 handed to the router, which has nobody to give them to
+        sub = Subscription(lambda m: got.append(m.seq),
+                           conf=build_zenoh_config(config_file=listener_conf))
+        deadline = time.monotonic() + 10
+        while len(got) < 30 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        for i in range(30, 35):  # and the live stream goes on after the history
+            pub.pose(1000 + i, "ok", 0, np.eye(4))
+        while len(got) < 35 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        if sub is not None:
+            sub.close()
+        if pub is not None:
+            pub.close()
+        stop(router)
+    assert sub is not None
+    return got, sub.counters
+
+
+@pytest.mark.slow
+def test_late_listener_gets_the_history_through_the_acl_router(tmp_path: Path) -> None:
+    """zenoh-ext's history (the advanced publisher's cache, queried under
+    edge/cam0/pose/@adv/...) passes the ACL: the late listener gets seqs 0..29, then live."""
+    got, counters = _late_listener_behind_the_router(tmp_path, zenoh_cache=1024)
+    assert got == list(range(35))
+    assert counters.missed == 0
+
+
+@pytest.mark.slow
+def test_late_listener_gap_fill_through_the_acl_router(tmp_path: Path) -> None:
+    """With a 1-sample zenoh cache the history brings only seq 29; the subscriber's gap fill
+    (a query on edge/cam0/pose?since=0;until=28, answered by the device) passes the ACL."""
+    got, counters = _late_listener_behind_the_router(tmp_path, zenoh_cache=1)
+    assert got == list(range(35))
+    assert counters.missed == 0
