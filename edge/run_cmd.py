@@ -33,7 +33,7 @@ from edge.mask.writer import MaskWriter
 from edge.publish.cli_args import add_publish_arguments, publisher_from_args
 from edge.record.outlier_log import OutlierLogWriter
 from edge.runtime import READ_AHEAD, EdgeRuntime, FrameResult, RuntimeConfig
-from edge.sources.base import StereoSource
+from edge.sources.base import CountsDrops, StereoSource
 from edge.sources.camera_args import (
     add_camera_arguments,
     add_record_arguments,
@@ -107,6 +107,17 @@ def frames_of(source: StereoSource, loop: bool) -> Iterator[StereoFrame]:
             return
         period = max(1, (last - first) // max(1, n - 1))
         offset_ns += last - first + period
+
+
+def camera_drop_line(dropped: int, rate_hz: float | None) -> str:
+    """The summary's line about the frames a live camera delivered and the run never processed
+    (:class:`edge.sources.newest.NewestFrames`: the front end takes the newest frame)."""
+    rate = f"{rate_hz:g} Hz" if rate_hz else ""
+    if dropped == 0:
+        why = f"the front end kept up with {rate or 'the camera'}"
+    else:
+        why = f"front end slower than {rate or 'the camera'}"
+    return f"  camera     dropped {dropped} frames of the camera ({why})"
 
 
 def recorded(frames: Iterable[StereoFrame], recorder: Any) -> Iterator[StereoFrame]:
@@ -254,10 +265,12 @@ def run(args: argparse.Namespace) -> int:
         if args.overlay is not None:
             overlay = OverlayWriter(args.overlay, args.overlay_every, masks.model_id,
                                     OrbConfig(n_features=args.features))
+        drops: CountsDrops | None = (source if isinstance(source, CountsDrops)
+                                     and args.replay is None else None)
         runtime = EdgeRuntime(
             rectifier, masks.provider, config, publisher=publisher, outlier_log=outlier_log,
             mask_sink=MaskWriter(args.save_masks) if args.save_masks is not None else None,
-            overlay=overlay,
+            overlay=overlay, camera_dropped=(lambda: drops.dropped) if drops else None,
         )
         stack.callback(runtime.close)  # runs first: mapping finishes before files close
         total: int | None = args.max_frames
@@ -297,6 +310,9 @@ def run(args: argparse.Namespace) -> int:
                              elapsed=elapsed, interrupted=interrupted,
                              stopped_by=stop.reason if stop.requested else None,
                              mask=masks))
+        if drops is not None:
+            source.close()  # the reader thread stops: a frame it left untaken counts too
+            print(camera_drop_line(drops.dropped, getattr(source, "rate_hz", None)))
         gt_line = tally.summary_line(args.mono)
         if gt_line is not None:
             print(gt_line)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import defaultdict, deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -162,8 +162,12 @@ class EdgeRuntime:
         outlier_log: OutlierLogWriter | None = None,
         mask_sink: MaskSink | None = None,
         overlay: OverlaySink | None = None,
+        camera_dropped: Callable[[], int] | None = None,
     ) -> None:
+        """``camera_dropped``: how many frames the live camera dropped so far (the status
+        message's ``dropped_frames``; :class:`edge.sources.newest.NewestFrames`); None: 0."""
         self.rectifier = rectifier
+        self._camera_dropped = camera_dropped
         self.camera = rectifier.camera
         self.masks = mask_provider
         self.config = config
@@ -358,7 +362,8 @@ class EdgeRuntime:
         self.publisher.pose(t_ns, state.value, map_id, T)
         if mask is not None:
             self.publisher.mask(t_ns, mask, self.config.model_id)
-        self.publisher.status(self._fps, 0, state.value, self.config.model_id)
+        dropped = 0 if self._camera_dropped is None else int(self._camera_dropped())
+        self.publisher.status(self._fps, dropped, state.value, self.config.model_id)
 
     def _log_in_order(
         self, f: Frame, state: TrackingState, map_id: int, T: F64 | None,

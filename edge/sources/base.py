@@ -50,3 +50,12 @@ class StereoSource(Protocol):
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+@runtime_checkable
+class CountsDrops(Protocol):
+    """A live source that counts the camera frames it delivered to nobody (the front end was
+    busy, or the camera lost them): :class:`edge.sources.newest.NewestFrames`."""
+
+    @property
+    def dropped(self) -> int: ...

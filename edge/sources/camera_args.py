@@ -4,8 +4,10 @@
 and then :func:`open_camera_or_fail` (for ``--camera``) and :func:`recorder_from_args`. Opening a
 camera does, for ``--camera usb`` (MYNT EYE D1000): find it on USB with pyusb, refuse a mode the
 link cannot carry, load and check ``--calib``, map it to ``/dev/videoN``, open that with V4L2; for
-``--camera oak``: connect through depthai and read the calibration from the device. Unless
-``--no-reconnect``, the source is wrapped in a :class:`~edge.sources.reconnect.ReconnectingSource`.
+``--camera oak``: connect through depthai and read the calibration from the device. A camera is
+read in its own thread that keeps only the newest frame and counts the ones the front end had no
+time for (:class:`~edge.sources.newest.NewestFrames`). Unless ``--no-reconnect``, the source is
+wrapped in a :class:`~edge.sources.reconnect.ReconnectingSource`.
 
 ``--camera-index`` also accepts a video file holding the side-by-side stream: the whole camera
 path runs on it without hardware (``python -m edge.sources.camera_args --help`` shows a check).
@@ -37,6 +39,7 @@ from edge.sources.mynteye import (
     open_side_by_side_file,
     parse_mode,
 )
+from edge.sources.newest import NewestFrames
 from edge.sources.reconnect import Backoff, ReconnectingSource, SourceEvent
 from edge.sources.shutdown import StopFlag
 from edge.sources.usb_discovery import UDEV_RULE, CameraPermissionError, find_mynteye
@@ -115,8 +118,9 @@ def _usb_opener(args: argparse.Namespace, usb_backend: Any, sysfs_root: Path
             raise CameraPermissionError(f"{path}: permission denied; install the udev rule "
                                         f"{UDEV_RULE} (see deploy/README.md) or join group video")
         capture = open_capture_v4l2(node, mode, args.pixel_format)
-        return MyntEyeSource(capture, calibration, name=f"{path} (MYNT EYE D1000)", live=True,
-                             rectification=rectification)
+        return NewestFrames(MyntEyeSource(capture, calibration, name=f"{path} (MYNT EYE D1000)",
+                                          live=True, rectification=rectification,
+                                          rate_hz=float(mode.fps)), name="MYNT EYE")
 
     return open_usb
 
@@ -147,7 +151,7 @@ def _oak_opener(args: argparse.Namespace) -> Callable[[], StereoSource]:
     def open_oak_now() -> StereoSource:
         from edge.sources.oak import open_oak
 
-        return open_oak(size, fps, args.oak_device)
+        return NewestFrames(open_oak(size, fps, args.oak_device), name="OAK")
 
     return open_oak_now
 

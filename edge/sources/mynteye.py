@@ -164,18 +164,21 @@ class MyntEyeSource(StereoSource):
 
     ``capture`` needs ``read() -> (ok, image)``, ``get(prop)``, ``release()``. ``live`` says it
     is a camera: a failed read is then :class:`StreamStoppedError`; for a file it ends the stream.
-    Frames are split into ``calibration``-sized left/right images, not rectified.
+    ``rate_hz``: the mode's nominal rate (None: unknown). Frames are split into
+    ``calibration``-sized left/right images, not rectified.
     """
 
     def __init__(self, capture: Any, calibration: StereoCalibration, *, name: str,
                  live: bool, rectification: StereoRectification | None = None,
-                 clock_ns: Callable[[], int] = time.monotonic_ns) -> None:
+                 clock_ns: Callable[[], int] = time.monotonic_ns,
+                 rate_hz: float | None = None) -> None:
         self._capture: Any | None = capture
         self._calibration = calibration
         self._rectification = rectification
         self.name = name
         self.live = live
         self._clock = FrameClock(clock_ns, check_drift=live)
+        self.rate_hz = rate_hz
         self.frames_read = 0
 
     @property

@@ -91,20 +91,26 @@ class OakSource(StereoSource):
 
     ``pipeline``/``device`` (optional) are stopped/closed by :meth:`close`. ``timeout_s``: no frame
     for that long is :class:`~edge.sources.mynteye.StreamStoppedError`, as is a closed queue.
+    ``dropped`` counts the camera frames never yielded, from the gaps in the sequence numbers of
+    the pairs yielded: frames the non-blocking host queues discarded when the host was slow, a
+    frame whose partner was lost, a frame whose time did not increase. ``rate_hz``: the rate
+    the pipeline was asked for (None: unknown).
     """
 
     def __init__(self, left_queue: Any, right_queue: Any, calibration: StereoCalibration, *,
                  name: str = "OAK", timeout_s: float = 2.0, pipeline: Any = None,
-                 device: Any = None) -> None:
+                 device: Any = None, rate_hz: float | None = None) -> None:
         self._queues = (left_queue, right_queue)
         self._calibration = calibration
         self.name = name
         self._timeout = timedelta(seconds=timeout_s)
         self._pipeline, self._device = pipeline, device
         self.frames_read = 0
+        self.rate_hz = rate_hz
         self.dropped = 0
         self._closed = False
         self._last_t_ns: int | None = None
+        self._last_seq: int | None = None
 
     @property
     def calibration(self) -> StereoCalibration:
@@ -140,7 +146,6 @@ class OakSource(StereoSource):
     def _pair(self) -> tuple[Any, Any]:
         left, right = self._get(0), self._get(1)
         while left.getSequenceNum() != right.getSequenceNum():
-            self.dropped += 1
             if left.getSequenceNum() < right.getSequenceNum():
                 left = self._get(0)
             else:
@@ -154,11 +159,14 @@ class OakSource(StereoSource):
             if self._last_t_ns is not None and t_ns <= self._last_t_ns:
                 logger.warning("%s: frame %d is not after the previous one; dropped", self.name,
                                left.getSequenceNum())
-                self.dropped += 1
-                continue
+                continue  # counted in the next pair's sequence gap
             if self._last_t_ns is None:
                 self._check_transformation(left)
             self._last_t_ns = t_ns
+            seq = int(left.getSequenceNum())
+            if self._last_seq is not None and seq > self._last_seq:  # lower: the device restarted
+                self.dropped += seq - self._last_seq - 1
+            self._last_seq = seq
             left_img, right_img = _gray(left), _gray(right)
             if left_img.shape != (self._calibration.left.height, self._calibration.left.width):
                 raise SourceError(f"{self.name}: frame is {left_img.shape[1]}x{left_img.shape[0]},"
@@ -211,4 +219,4 @@ def open_oak(size: tuple[int, int] = DEFAULT_SIZE, fps: float = 30.0,
     logger.info("OAK %s: rectified %dx%d @ %g Hz, baseline %.4f m, fx %.2f", device.getDeviceId(),
                 size[0], size[1], fps, calibration.baseline_m, calibration.left.fx)
     return OakSource(*queues, calibration, name=f"OAK {device.getDeviceId()}",
-                     pipeline=pipeline, device=device)
+                     pipeline=pipeline, device=device, rate_hz=fps)

@@ -100,6 +100,8 @@ class ReconnectingSource(StereoSource):
         self._current: StereoSource | None = open_source()
         self._calibration = self._current.calibration
         self._rectification = self._current.rectification
+        self.rate_hz: float | None = getattr(self._current, "rate_hz", None)
+        self._dropped_before = 0  # camera frames dropped by the sources closed so far
         self.frames = 0
         self.outages = 0
         self._last_t_ns: int | None = None
@@ -111,6 +113,12 @@ class ReconnectingSource(StereoSource):
     @property
     def rectification(self) -> StereoRectification | None:
         return self._rectification
+
+    @property
+    def dropped(self) -> int:
+        """Camera frames never processed (their ``dropped``), over every reconnection."""
+        current = 0 if self._current is None else int(getattr(self._current, "dropped", 0))
+        return self._dropped_before + current
 
     def _emit(self, kind: EventKind, message: str, attempt: int = 0,
               delay_s: float | None = None, outage_s: float | None = None) -> None:
@@ -177,6 +185,7 @@ class ReconnectingSource(StereoSource):
                         return
             except SourceError as exc:
                 self._current.close()
+                self._dropped_before += int(getattr(self._current, "dropped", 0))
                 self._current = None
                 self._current = self._reopen(str(exc))
                 continue
@@ -185,5 +194,6 @@ class ReconnectingSource(StereoSource):
     def close(self) -> None:
         if self._current is not None:
             self._current.close()
+            self._dropped_before += int(getattr(self._current, "dropped", 0))
             self._current = None
 
