@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench.live_drops import PacedCamera
 from edge.calib.rectify import Rectifier
 from edge.errors import SourceError
 from edge.mask.base import NullMask
@@ -20,7 +21,6 @@ from edge.sources.base import StereoSource
 from edge.sources.mynteye import MyntEyeSource
 from edge.sources.newest import NewestFrames
 from edge.sources.reconnect import Backoff, ReconnectingSource
-from edge.sources.replay import open_replay
 from edge.types import CameraIntrinsics, StereoCalibration, StereoFrame
 
 REPO = Path(__file__).resolve().parents[3]
@@ -162,37 +162,6 @@ def test_a_lost_camera_is_raised_after_the_last_frame_and_drops_add_up_across_re
     assert src.dropped == 5
 
 
-class FastCamera(StereoSource):
-    """A recording's frames at ``rate_hz`` (host-stamped), faster than the runtime takes them."""
-
-    def __init__(self, recording: Path, n: int, rate_hz: float) -> None:
-        self._rec = open_replay(recording)
-        self._n = n
-        self.rate_hz = rate_hz
-        self.produced_t_ns: list[int] = []
-
-    @property
-    def calibration(self) -> StereoCalibration:
-        return self._rec.calibration
-
-    @property
-    def rectification(self):  # type: ignore[no-untyped-def]
-        return self._rec.rectification
-
-    def __iter__(self) -> Iterator[StereoFrame]:
-        frames = [self._rec[i % len(self._rec)] for i in range(min(self._n, len(self._rec)))]
-        period = 1.0 / self.rate_hz
-        for i in range(self._n):
-            time.sleep(period)
-            t_ns = time.monotonic_ns()
-            self.produced_t_ns.append(t_ns)
-            f = frames[i % len(frames)]
-            yield StereoFrame(index=i, t_ns=t_ns, left=f.left, right=f.right)
-
-    def close(self) -> None:
-        self._rec.close()
-
-
 class _Statuses:
     def __init__(self) -> None:
         self.dropped: list[int] = []
@@ -216,7 +185,7 @@ def test_runtime_behind_a_fast_camera_processes_newest_frames_and_counts_the_res
     queued; processed + dropped = produced; every processed frame was the newest one when
     the front end took it (its time is within a few frames of the camera's latest); the status
     message carries the count."""
-    cam = FastCamera(REPO / "recordings" / "hard_dragon", n=240, rate_hz=300.0)
+    cam = PacedCamera(REPO / "recordings" / "hard_dragon", n=240, rate_hz=300.0)
     src = NewestFrames(cam)
     pub = _Statuses()
     rt = EdgeRuntime(Rectifier(src.calibration, src.rectification), NullMask(),
