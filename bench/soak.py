@@ -8,7 +8,8 @@ poses and status in this process, and every ``--interval`` seconds samples the r
 depth (``publish_queue`` in the status) and the poses received. At the end (SIGTERM, a clean
 stop) it writes ``DIR/soak.json`` and ``DIR/soak.png`` (three panels over time) and prints the
 first-5-minute and last-5-minute medians and a linear trend per hour: flat means the trend is
-small against the level. The numbers for BENCHMARKS.md (issue 11).
+small against the level. The runtime's own summary (keyframes and map points at the end, keyframes
+forgotten at the cap) goes to ``DIR/runtime.txt``. The numbers for BENCHMARKS.md (issue 11).
 """
 
 from __future__ import annotations
@@ -76,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
 
     cmd = [sys.executable, "-m", "edge.cli", "--replay", str(args.recording), "--loop",
            "--mask", "none", "--device-id", "soak", "--zenoh-listen", ep]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    runtime_out = (args.out / "runtime.txt").open("w")  # its summary: keyframes, map points
+    proc = subprocess.Popen(cmd, stdout=runtime_out, stderr=subprocess.DEVNULL)
     sub = subscribe_poses(on_pose, device="soak", connect=[ep], on_status=on_status)
     samples: list[dict[str, Any]] = []
     t0 = time.monotonic()
@@ -103,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
             except subprocess.TimeoutExpired:
                 proc.kill()
         sub.close()
+        runtime_out.close()
     (args.out / "soak.json").write_text(json.dumps(samples, indent=1))
     t = np.array([s["t_s"] for s in samples], float)
     series = {k: np.array([np.nan if s[k] is None else s[k] for s in samples], float)
@@ -112,6 +115,10 @@ def main(argv: list[str] | None = None) -> int:
     summary["poses_received"] = samples[-1]["poses_received"] if samples else 0
     summary["missed"] = samples[-1]["missed"] if samples else 0
     summary["exit"] = proc.returncode
+    summary["runtime_summary"] = [line.strip() for line in
+                                  (args.out / "runtime.txt").read_text().splitlines()
+                                  if line.strip().startswith(("keyframes", "local mapping",
+                                                              "stopped", "replayed"))]
     (args.out / "soak_summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
     _plot(t, series, args.out / "soak.png")
