@@ -266,7 +266,8 @@ def run(args: argparse.Namespace) -> int:
             overlay = OverlayWriter(args.overlay, args.overlay_every, masks.model_id,
                                     OrbConfig(n_features=args.features))
         drops: CountsDrops | None = (source if isinstance(source, CountsDrops)
-                                     and args.replay is None else None)
+                                     and args.replay is None
+                                     and getattr(source, "live", True) else None)
         runtime = EdgeRuntime(
             rectifier, masks.provider, config, publisher=publisher, outlier_log=outlier_log,
             mask_sink=MaskWriter(args.save_masks) if args.save_masks is not None else None,

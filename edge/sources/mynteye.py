@@ -164,7 +164,8 @@ class MyntEyeSource(StereoSource):
 
     ``capture`` needs ``read() -> (ok, image)``, ``get(prop)``, ``release()``. ``live`` says it
     is a camera: a failed read is then :class:`StreamStoppedError`; for a file it ends the stream.
-    ``rate_hz``: the mode's nominal rate (None: unknown). Frames are split into
+    ``rate_hz``: the mode's nominal rate (None: unknown); with it, a live camera counts the
+    frames missing between two frames' own times in ``dropped``. Frames are split into
     ``calibration``-sized left/right images, not rectified.
     """
 
@@ -179,6 +180,9 @@ class MyntEyeSource(StereoSource):
         self.live = live
         self._clock = FrameClock(clock_ns, check_drift=live)
         self.rate_hz = rate_hz
+        #: Live, with ``rate_hz``: frames the device times say never arrived.
+        self.dropped = 0
+        self._last_device_ms: float | None = None
         self.frames_read = 0
 
     @property
@@ -209,10 +213,26 @@ class MyntEyeSource(StereoSource):
                 raise SourceError(
                     f"{self.name}: frame is {gray.shape[1]}x{gray.shape[0]} but the calibration "
                     f"expects {2 * width}x{height} (two {width}x{height} images side by side)")
-            t_ns = self._clock.stamp(self._frame_time_ms())
+            device_ms = self._frame_time_ms()
+            self._count_gap(device_ms)
+            t_ns = self._clock.stamp(device_ms)
             left, right = split_side_by_side(gray)
             yield StereoFrame(index=self.frames_read, t_ns=t_ns, left=left, right=right)
             self.frames_read += 1
+
+    def _count_gap(self, device_ms: float | None) -> None:
+        """A live camera with a known rate: frames missing between two device times (the
+        driver's buffers were full) go into ``dropped``."""
+        if not self.live or not self.rate_hz or device_ms is None:
+            return
+        last, self._last_device_ms = self._last_device_ms, device_ms
+        if last is None or device_ms <= last:
+            return
+        missing = round((device_ms - last) * self.rate_hz / 1000.0) - 1
+        if missing > 0:
+            self.dropped += missing
+            logger.debug("%s: %d frames missing before the one at %.1f ms", self.name,
+                         missing, device_ms)
 
     def close(self) -> None:
         if self._capture is not None:

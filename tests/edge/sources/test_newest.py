@@ -241,3 +241,42 @@ def test_edge_slam_on_a_camera_faster_than_it_says_what_it_dropped(
     assert src.produced == src.delivered + src.dropped
     assert (f"  camera     dropped {src.dropped} frames of the camera (front end slower than "
             "200 Hz)") in out.splitlines()
+
+
+class _GappyCapture:
+    """A 30 Hz UVC stand-in whose driver lost frames: the device times jump by 3 periods twice."""
+
+    TIMES_MS = (0.0, 33.3, 66.7, 166.7, 200.0, 300.1)
+
+    def __init__(self) -> None:
+        self.i = -1
+
+    def read(self) -> tuple[bool, object]:
+        from tests.edge.sources.sbs_video import sbs_frame
+
+        self.i += 1
+        if self.i >= len(self.TIMES_MS):
+            return False, None
+        return True, sbs_frame(self.i)
+
+    def get(self, prop: int) -> float:
+        return self.TIMES_MS[self.i]
+
+    def release(self) -> None:
+        return None
+
+
+@pytest.mark.parametrize("live", [True, False])
+def test_uvc_frames_missing_between_device_times_are_counted(live: bool) -> None:
+    from edge.sources.mynteye import StreamStoppedError
+    from tests.edge.sources.sbs_video import calibration
+
+    src = MyntEyeSource(_GappyCapture(), calibration(), name="gappy", live=live, rate_hz=30.0)
+    frames = []
+    try:
+        for f in src:
+            frames.append(f)
+    except StreamStoppedError:
+        assert live  # a live camera that stops delivering is a lost stream; a file just ends
+    assert len(frames) == 6
+    assert src.dropped == (4 if live else 0)  # 2 before 166.7 ms, 2 before 300.1 ms
