@@ -91,6 +91,7 @@ class NewestFrames(StereoSource):
         except BaseException as exc:  # handed to the consumer, raised there
             with self._cond:
                 self._error = exc
+                self._ended = True  # raised once; iterating again just ends
                 self._cond.notify_all()
             return
         finally:
