@@ -11,6 +11,7 @@ both are checked forward–backward and unreliable pixels are flagged.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -107,15 +108,17 @@ def point_motion(geom: PairGeometry, img_a: U8, img_b: U8, xy: NDArray[np.floati
     return res, ok
 
 
-_DIS: list[Any] = []
+_DIS = threading.local()
 
 
 def _dis() -> Any:
-    """One DIS flow object per process (OpenCV's "medium" preset)."""
-    if not _DIS:
-        _DIS.append(cv2.DISOpticalFlow_create(  # type: ignore[attr-defined]
-            cv2.DISOPTICAL_FLOW_PRESET_MEDIUM))
-    return _DIS[0]
+    """One DIS flow object per thread (OpenCV's "medium" preset; the object is not shared
+    between the mask steps' worker threads)."""
+    d = getattr(_DIS, "flow", None)
+    if d is None:
+        d = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)  # type: ignore[attr-defined]
+        _DIS.flow = d
+    return d
 
 
 def dense_motion(geom: PairGeometry, img_a: U8, img_b: U8, fb_max: float = 0.7,

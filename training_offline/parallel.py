@@ -1,88 +1,92 @@
-"""Independent per-event / per-anchor work of the mask steps, spread over worker processes.
+"""Independent per-event / per-anchor work of the mask steps, spread over worker threads.
 
 The refine step's events and the propagate step's anchors are independent of each other, and
-each is seconds of OpenCV work (dense flow, GrabCut) on one core: a pool of ``jobs`` processes
-runs them side by side. Each worker opens the recording itself (images are read where they are
-used, not shipped) and receives the step's shared inputs once, by its initializer; masks travel
-back bit-packed. Results come back in the order of the inputs, so a run with one job and a run
-with many give the same masks.
+each is seconds of OpenCV work (dense flow, GrabCut, morphology) that runs without Python's GIL:
+a pool of ``jobs`` threads runs them side by side. Each worker thread opens the recording itself
+(its own reader and image cache) and has its own DIS flow object; the step's shared inputs are
+read-only. Results come back in the order of the inputs, and OpenCV's random generator (GrabCut's
+k-means) is seeded per task, so one job and many give the same masks.
+
+Threads, not processes: a process pool either re-ran the caller's main module in every worker
+("spawn": a script without an ``if __name__ == "__main__"`` guard failed) or inherited OpenCV's
+thread pool half-initialised ("fork": the workers deadlocked in the tests and in a trainer run).
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
-import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, TypeVar
 
-import numpy as np
-from numpy.typing import NDArray
+import cv2
 
-BoolMap = NDArray[np.bool_]
-Packed = tuple[tuple[int, int], NDArray[np.uint8]]
 T = TypeVar("T")
 R = TypeVar("R")
 
-#: what a worker holds: the step's shared inputs and its own view of the recording
-WORKER: dict[str, Any] = {}
+
+class _Worker(threading.local):
+    """What a worker thread holds: the step's shared inputs and its own view of the recording."""
+
+    def __init__(self) -> None:
+        self.data: dict[str, Any] = {}
 
 
-def pack(mask: BoolMap) -> Packed:
-    return (int(mask.shape[0]), int(mask.shape[1])), np.packbits(mask, axis=None)
+_LOCAL = _Worker()
 
 
-def unpack(p: Packed) -> BoolMap:
-    (h, w), bits = p
-    return np.unpackbits(bits, count=h * w).reshape(h, w).astype(bool)
+class _WorkerView:
+    """``WORKER[key]``: the calling worker thread's inputs (``WORKER["images"]``: its reader)."""
+
+    def __getitem__(self, key: str) -> Any:
+        return _LOCAL.data[key]
+
+    def __eq__(self, other: object) -> bool:
+        return _LOCAL.data == other
+
+    __hash__ = None  # type: ignore[assignment]
 
 
-def pack_masks(masks: dict[int, BoolMap]) -> dict[int, Packed]:
-    return {i: pack(m) for i, m in masks.items()}
-
-
-def unpack_masks(masks: dict[int, Packed]) -> dict[int, BoolMap]:
-    return {i: unpack(m) for i, m in masks.items()}
-
-
-def _init(recording: str, shared: dict[str, Any], one_thread: bool = True) -> None:
-    import cv2
-
-    from training_offline.frames import LeftImages
-
-    if one_thread:  # the pool is the parallelism: OpenCV's own threads would only contend
-        cv2.setNumThreads(1)
-    WORKER.clear()
-    WORKER.update(shared)
-    WORKER["images"] = LeftImages(Path(recording))
+WORKER = _WorkerView()
 
 
 def jobs_for(requested: int, tasks: int) -> int:
-    """How many processes: ``requested`` (0: the CPU count), never more than the tasks."""
+    """How many workers: ``requested`` (0: the CPU count), never more than the tasks."""
     return max(1, min(requested or os.cpu_count() or 1, tasks))
 
 
 def run_all(fn: Callable[[T], R], items: Iterable[T], recording: Path, shared: dict[str, Any],
             jobs: int) -> Iterator[R]:
-    """``fn(item)`` for every item, in order, in ``jobs`` worker processes (in this process
-    when ``jobs`` is 1); ``fn`` reads the shared inputs and ``WORKER["images"]``."""
+    """``fn(item)`` for every item, in order, in ``jobs`` worker threads (in this thread when
+    ``jobs`` is 1); ``fn`` reads the shared inputs and ``WORKER["images"]`` through
+    :data:`WORKER`."""
+    from training_offline.frames import LeftImages
+
     todo = list(items)
-    if jobs <= 1 or len(todo) <= 1:
-        _init(str(recording), shared, one_thread=False)
-        try:
-            for it in todo:
-                yield fn(it)
-        finally:
-            WORKER["images"].close()
-            WORKER.clear()
-        return
-    # fork on Linux: "spawn" re-runs the caller's main module in every worker, and a script
-    # without an ``if __name__ == "__main__"`` guard then hung the pool (a worker died while
-    # starting and the pool waited for it); the workers set OpenCV to one thread, so no pool
-    # of the parent's is used after the fork
-    ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init,
-                             initargs=(str(recording), shared)) as ex:
-        yield from ex.map(fn, todo)
+    opened: list[LeftImages] = []
+    lock = threading.Lock()
+
+    def call(k: int) -> R:
+        if "images" not in _LOCAL.data:
+            imgs = LeftImages(Path(recording))
+            with lock:
+                opened.append(imgs)
+            _LOCAL.data = {**shared, "images": imgs}
+        # GrabCut's k-means starts from OpenCV's per-thread random generator: seeded per task,
+        # a task's result does not depend on which thread ran it, or after which other task
+        cv2.setRNGSeed(k)
+        return fn(todo[k])
+
+    try:
+        if jobs <= 1 or len(todo) <= 1:
+            for k in range(len(todo)):
+                yield call(k)
+        else:
+            with ThreadPoolExecutor(jobs, thread_name_prefix="mask-step") as ex:
+                yield from ex.map(call, range(len(todo)))
+    finally:
+        _LOCAL.data = {}
+        for imgs in opened:
+            imgs.close()

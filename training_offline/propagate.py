@@ -193,25 +193,24 @@ def propagate_vote(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: 
     return vote(anchors, carried)
 
 
-def _propagate_task(item: tuple[int, parallel.Packed]) -> dict[int, parallel.Packed]:
+def _propagate_task(item: tuple[int, BoolMap]) -> dict[int, BoolMap]:
     w = parallel.WORKER
     a, mask = item
-    carried = propagate({a: parallel.unpack(mask)}, w["images"].__getitem__, w["n"], w["params"])
-    return parallel.pack_masks(carried)
+    return propagate({a: mask}, w["images"].__getitem__, w["n"], w["params"])
 
 
 def propagate_vote_in(recording: Path, anchors: dict[int, BoolMap], n: int, p: PropagateParams,
                       sources: int = 5, jobs: int = 1,
                       on_source: Callable[[int], None] | None = None) -> dict[int, BoolMap]:
     """:func:`propagate_vote` on a recording's images, the sources carried ``jobs`` at a time
-    in worker processes; ``on_source(k)`` after the k-th source."""
+    in worker threads; ``on_source(k)`` after the k-th source."""
     if not anchors:
         return {}
-    items = [(a, parallel.pack(anchors[a])) for a in vote_sources(anchors, sources)]
+    items = [(a, anchors[a]) for a in vote_sources(anchors, sources)]
     carried = []
     shared = {"n": n, "params": p}
-    for k, packed in enumerate(parallel.run_all(_propagate_task, items, recording, shared, jobs)):
-        carried.append(parallel.unpack_masks(packed))
+    for k, one in enumerate(parallel.run_all(_propagate_task, items, recording, shared, jobs)):
+        carried.append(one)
         if on_source is not None:
             on_source(k + 1)
     return vote(anchors, carried)

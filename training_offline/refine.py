@@ -50,7 +50,7 @@ class RefineParams:
     max_frames_per_event: int = 9
     texture_quantile: float = 0.5
     tighten: float = 0.7
-    min_evidence: int = 8  # motion-verified SLAM outliers on the chosen masks, all together
+    min_evidence: int = 3  # motion-verified SLAM outliers on the chosen masks, all together
 
 
 @dataclass
@@ -331,26 +331,22 @@ def refine_event(h: Harvest, images: Callable[[int], U8], ev: Event, rate_hz: fl
             mask = core
         if mask.sum() >= min_core:
             ev.masks[i] = mask
-            ev.evidence[i] = evidence(mask, seeds, r)
+            ev.evidence[i] = evidence(mask, seeds, max(3, round(8 * scale)))
 
 
-def _refine_task(ev: Event) -> tuple[dict[int, parallel.Packed], dict[int, int]]:
+def _refine_task(ev: Event) -> Event:
     w = parallel.WORKER
     images = w["images"]
     refine_event(w["harvest"], images.__getitem__, ev, images.rate_hz, w["params"], w["moving"])
-    return parallel.pack_masks(ev.masks), dict(ev.evidence)
+    return ev
 
 
 def refine_events(h: Harvest, recording: Path, events: list[Event], p: RefineParams,
                   moving: NDArray[np.bool_], jobs: int = 1,
                   on_done: Callable[[int], None] | None = None) -> None:
-    """:func:`refine_event` for every event, ``jobs`` at a time in worker processes (each
-    reads the recording's images itself); ``on_done(k)`` after the k-th event."""
+    """:func:`refine_event` for every event (filled in place), ``jobs`` at a time in worker
+    threads (each reads the recording's images itself); ``on_done(k)`` after the k-th."""
     shared = {"harvest": h, "params": p, "moving": moving}
-    for k, (ev, (masks, evid)) in enumerate(zip(
-            events, parallel.run_all(_refine_task, events, recording, shared, jobs),
-            strict=True)):
-        ev.masks = parallel.unpack_masks(masks)
-        ev.evidence = evid
+    for k, _ in enumerate(parallel.run_all(_refine_task, events, recording, shared, jobs)):
         if on_done is not None:
             on_done(k + 1)

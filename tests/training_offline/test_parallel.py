@@ -1,4 +1,4 @@
-"""The mask steps' worker pool: same results, in the same order, with one job or several."""
+"""The mask steps' worker threads: same results, in the same order, with one job or several."""
 
 from __future__ import annotations
 
@@ -14,13 +14,6 @@ REC = Path(__file__).resolve().parents[2] / "recordings" / "easy_car"
 def _frame_stats(i: int) -> tuple[int, float, int]:
     img = parallel.WORKER["images"][i]
     return i, float(img.mean()), int(parallel.WORKER["offset"])
-
-
-def test_pack_round_trips_any_mask() -> None:
-    rng = np.random.default_rng(1)
-    for shape in ((1, 1), (7, 13), (480, 752)):
-        m = rng.random(shape) > 0.7
-        np.testing.assert_array_equal(parallel.unpack(parallel.pack(m)), m)
 
 
 def test_workers_give_what_one_process_gives_in_input_order() -> None:
@@ -40,7 +33,7 @@ def test_jobs_never_exceed_the_tasks() -> None:
 
 
 def test_a_caller_script_without_a_main_guard_does_not_hang_the_pool(tmp_path: Path) -> None:
-    # with "spawn" every worker re-ran such a script, died starting up, and the pool waited
+    # a process pool with "spawn" re-ran such a script in every worker, which failed
     import os
     import subprocess
     import sys
@@ -58,3 +51,20 @@ def test_a_caller_script_without_a_main_guard_does_not_hang_the_pool(tmp_path: P
                          text=True, timeout=120, env=env, check=False)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "[2, 4, 6]"
+
+
+def _grabcut_of(i: int) -> np.ndarray:
+    from training_offline.refine import grabcut
+
+    img = parallel.WORKER["images"][i]
+    core = np.zeros(img.shape, bool)
+    core[200:260, 420:500] = True  # a box around the car, GrabCut settles its outline
+    return grabcut(img, core, (380, 170, 540, 290), iters=2)
+
+
+def test_masks_do_not_depend_on_which_thread_made_them() -> None:
+    items = [40, 60, 80, 100, 60, 40]
+    one = list(parallel.run_all(_grabcut_of, items, REC, {}, jobs=1))
+    two = list(parallel.run_all(_grabcut_of, items, REC, {}, jobs=2))
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a, b)
