@@ -28,7 +28,7 @@ from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
 from edge.mask.lk import LucasKanadeMask
 from edge.mask.manifest import DEFAULT_MANIFEST, load_manifest, manifest_path_for
-from edge.mask.margin import NETWORK_MARGIN_1280, MarginMask
+from edge.mask.margin import NETWORK_MARGIN_1280, MarginMask, margin_px
 from edge.mask.model import OnnxMask
 from edge.types import RectifiedCamera
 
@@ -107,7 +107,8 @@ def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
     if px == 0 or isinstance(choice.provider, NullMask):
         return choice
     return MaskChoice(MarginMask(choice.provider, px), choice.model_id,
-                      f"{choice.label}, margin {px:g} px at 1280 wide")
+                      f"{choice.label}, margin {margin_px(px, camera.width)} px "
+                      f"({px:g} at 1280 wide)")
 
 
 def _open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,

@@ -71,13 +71,13 @@ def test_a_network_gets_the_default_margin_and_the_others_none(tmp_path: Path) -
                           baseline_m=0.1)
     net = open_mask(str(path), recording=None, camera=cam)
     assert isinstance(net.provider, MarginMask) and isinstance(net.provider.inner, OnnxMask)
-    assert "margin 20 px" in net.label
+    assert "margin 2 px (20 at 1280 wide)" in net.label  # the camera is 128 px wide
     raw = open_mask(str(path), recording=None, camera=cam, margin=0)
     assert isinstance(raw.provider, OnnxMask)
     lk = open_mask("lk", recording=None, camera=cam)
     assert not isinstance(lk.provider, MarginMask)
     grown = open_mask("lk", recording=None, camera=cam, margin=8)
-    assert isinstance(grown.provider, MarginMask) and "margin 8 px" in grown.label
+    assert isinstance(grown.provider, MarginMask) and "(8 at 1280 wide)" in grown.label
     # the grown network mask covers the raw one and more
     img = np.full((96, 128), 40, np.uint8)
     img[:, :40] = 210
