@@ -43,11 +43,6 @@ class _WorkerView:
     def __getitem__(self, key: str) -> Any:
         return _LOCAL.data[key]
 
-    def __eq__(self, other: object) -> bool:
-        return _LOCAL.data == other
-
-    __hash__ = None  # type: ignore[assignment]
-
 
 WORKER = _WorkerView()
 

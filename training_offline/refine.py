@@ -234,12 +234,11 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
 GRABCUT_MAX_PX = 12_000
 
 
-def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int,
-            max_px: int | None = None) -> BoolMap:
+def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int) -> BoolMap:
     """GrabCut inside ``roi``: the core probable foreground, its eroded centre foreground, the
-    ROI's border background. Returns a full-image bool mask. A crop of more than ``max_px``
-    pixels (default :data:`GRABCUT_MAX_PX`) is segmented scaled down to that size (sure labels
-    stay exact at full size)."""
+    ROI's border background. Returns a full-image bool mask. A crop of more than
+    :data:`GRABCUT_MAX_PX` pixels is segmented scaled down to that size (sure labels stay exact
+    at full size)."""
     x0, y0, x1, y1 = roi
     h, w = image.shape
     gc = np.full((h, w), cv2.GC_BGD, np.uint8)
@@ -257,7 +256,7 @@ def grabcut(image: U8, core: BoolMap, roi: tuple[int, int, int, int], iters: int
         return core.copy()
     crop = image[cy0:cy1, cx0:cx1]
     ch, cw = m.shape
-    f = min(1.0, float(np.sqrt((max_px or GRABCUT_MAX_PX) / float(ch * cw))))
+    f = min(1.0, float(np.sqrt(GRABCUT_MAX_PX / float(ch * cw))))
     if f < 1.0:
         sw, sh = max(8, round(cw * f)), max(8, round(ch * f))
         crop = np.asarray(cv2.resize(crop, (sw, sh), interpolation=cv2.INTER_AREA), np.uint8)

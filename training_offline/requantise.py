@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,22 @@ from training_offline.export import (
 from training_offline.frames import LeftImages
 from training_offline.train import TrainParams
 from training_offline.workdir import file_sha256, write_json
+
+
+class _Frames(Sequence[NDArray[np.uint8]]):
+    """The frames of several recordings, end to end, read when asked for."""
+
+    def __init__(self, views: list[LeftImages]) -> None:
+        self._views = views
+        self._ends = np.cumsum([len(v) for v in views])
+
+    def __len__(self) -> int:
+        return int(self._ends[-1]) if len(self._ends) else 0
+
+    def __getitem__(self, i: int) -> NDArray[np.uint8]:  # type: ignore[override]
+        k = int(np.searchsorted(self._ends, i, side="right"))
+        start = int(self._ends[k - 1]) if k else 0
+        return self._views[k][i - start]
 
 
 def _params(man: dict[str, Any]) -> TrainParams:
@@ -61,14 +78,16 @@ def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
         raise EdgeError(f"{missing[0]}: a training recording of {manifest_path} is not here "
                         "(run from the folder the trainer ran in); its frames calibrate int8")
     p = _params(man)
-    frames: list[NDArray[np.uint8]] = []
-    for r in recs:
-        with LeftImages(r) as imgs:
-            frames.extend(imgs[i].copy() for i in range(len(imgs)))
     int8_name = man["files"].get("int8", {}).get("path") or fp32.stem + ".int8.onnx"
     int8 = folder / int8_name
     part = int8.with_name(int8.name + ".new")
-    export_int8(fp32, part, calibration_tensors(frames, p))
+    views = [LeftImages(r) for r in recs]
+    try:
+        # the trainer's calibration frames, read one by one (not every frame of every recording)
+        export_int8(fp32, part, calibration_tensors(_Frames(views), p))
+    finally:
+        for v in views:
+            v.close()
     man["files"]["int8"] = {"path": int8_name, "sha256": file_sha256(part),
                             "bytes": part.stat().st_size}
     man["latency_ms"] = {"fp32": round(latency_ms(fp32, p), 3),

@@ -23,6 +23,14 @@ from edge.types import BoolMask, StereoFrame
 NETWORK_MARGIN_1280 = 20.0
 
 
+def check_margin(px_at_1280: float) -> float:
+    """``px_at_1280`` if it is a usable margin, else one clear error."""
+    if not np.isfinite(px_at_1280) or px_at_1280 < 0:
+        raise InputError(None, f"--mask-margin must be a number of pixels >= 0, "
+                               f"got {px_at_1280}")
+    return float(px_at_1280)
+
+
 def margin_px(px_at_1280: float, width: int) -> int:
     """The margin in pixels of an image ``width`` wide."""
     return max(0, round(px_at_1280 * width / 1280.0))
@@ -32,11 +40,8 @@ class MarginMask:
     """``inner``'s masks dilated by ``px_at_1280`` (scaled to each frame's width)."""
 
     def __init__(self, inner: MaskProvider, px_at_1280: float) -> None:
-        if not np.isfinite(px_at_1280) or px_at_1280 < 0:
-            raise InputError(None, f"--mask-margin must be a number of pixels >= 0, "
-                                   f"got {px_at_1280}")
         self.inner = inner
-        self.px_at_1280 = float(px_at_1280)
+        self.px_at_1280 = check_margin(px_at_1280)
         self._kernels: dict[int, np.ndarray] = {}
 
     def mask_for(self, frame: StereoFrame) -> BoolMask | None:

@@ -28,7 +28,7 @@ from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
 from edge.mask.lk import LucasKanadeMask
 from edge.mask.manifest import DEFAULT_MANIFEST, load_manifest, manifest_path_for
-from edge.mask.margin import NETWORK_MARGIN_1280, MarginMask, margin_px
+from edge.mask.margin import NETWORK_MARGIN_1280, MarginMask, check_margin, margin_px
 from edge.mask.model import OnnxMask
 from edge.types import RectifiedCamera
 
@@ -98,8 +98,8 @@ def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
     Raises:
         InputError: (or a subclass) for anything unusable, in one line naming what to do.
     """
-    if margin is not None and not (margin >= 0 and margin < float("inf")):
-        raise InputError(None, f"--mask-margin must be a number of pixels >= 0, got {margin}")
+    if margin is not None:
+        check_margin(margin)  # before the model is loaded, and also for --mask none
     choice = _open_mask(spec, recording=recording, camera=camera, precision=precision,
                         threads=threads)
     px = margin if margin is not None else (

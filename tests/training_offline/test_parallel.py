@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from training_offline import parallel
 
@@ -22,7 +23,8 @@ def test_workers_give_what_one_process_gives_in_input_order() -> None:
     two = list(parallel.run_all(_frame_stats, items, REC, {"offset": 5}, jobs=2))
     assert one == two
     assert [i for i, _, _ in two] == items and all(o == 5 for _, _, o in two)
-    assert parallel.WORKER == {}  # the in-process run leaves nothing behind
+    with pytest.raises(KeyError):  # the in-process run leaves nothing behind
+        parallel.WORKER["images"]
 
 
 def test_jobs_never_exceed_the_tasks() -> None:

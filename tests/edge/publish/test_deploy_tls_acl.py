@@ -32,14 +32,21 @@ def localise(name: str, certs: Path, port: int, out: Path) -> Path:
     return path
 
 
-@pytest.mark.slow
-def test_mtls_router_acl_device_publishes_only_under_its_own_id(tmp_path: Path) -> None:
+def _tls_acl_router(tmp_path: Path, *clients: str) -> tuple[Any, Path, int]:
+    """Certificates for the router and ``clients`` (CNs), and the mutual-TLS ACL router on a free
+    loopback port: ``(router process, certificate folder, port)``."""
     certs = tmp_path / "certs"
-    subprocess.run([str(DEPLOY / "make_test_certs.sh"), str(certs), "router", "cam0",
-                    "listener"], check=True, capture_output=True, timeout=60)
+    subprocess.run([str(DEPLOY / "make_test_certs.sh"), str(certs), "router", *clients],
+                   check=True, capture_output=True, timeout=60)
     port = free_port()
     router = spawn("router", "0", "--config",
                    str(localise("router-tls-acl.json5", certs, port, tmp_path)))
+    return router, certs, port
+
+
+@pytest.mark.slow
+def test_mtls_router_acl_device_publishes_only_under_its_own_id(tmp_path: Path) -> None:
+    router, certs, port = _tls_acl_router(tmp_path, "cam0", "listener")
     device_conf = localise("device-tls.json5", certs, port, tmp_path)
     listener_conf = localise("listener-tls.json5", certs, port, tmp_path)
     got: list[PoseMessage] = []
@@ -79,12 +86,7 @@ def test_mtls_router_acl_device_publishes_only_under_its_own_id(tmp_path: Path) 
 
 
 def test_tls_without_a_client_certificate_is_refused(tmp_path: Path) -> None:
-    certs = tmp_path / "certs"
-    subprocess.run([str(DEPLOY / "make_test_certs.sh"), str(certs), "router", "listener"],
-                   check=True, capture_output=True, timeout=60)
-    port = free_port()
-    router = spawn("router", "0", "--config",
-                   str(localise("router-tls-acl.json5", certs, port, tmp_path)))
+    router, certs, port = _tls_acl_router(tmp_path, "listener")
     try:
         wait_ready(router)
         conf = build_zenoh_config(connect=[f"tls/localhost:{port}"], mode="client",
@@ -100,12 +102,7 @@ def test_tls_without_a_client_certificate_is_refused(tmp_path: Path) -> None:
 def _late_listener_behind_the_router(tmp_path: Path, zenoh_cache: int) -> tuple[list[int], Any]:
     """cam0 publishes 30 poses through the mutual-TLS ACL router, then a listener connects
     and subscribes (with history, the default): the seqs it got, and its counters."""
-    certs = tmp_path / "certs"
-    subprocess.run([str(DEPLOY / "make_test_certs.sh"), str(certs), "router", "cam0",
-                    "listener"], check=True, capture_output=True, timeout=60)
-    port = free_port()
-    router = spawn("router", "0", "--config",
-                   str(localise("router-tls-acl.json5", certs, port, tmp_path)))
+    router, certs, port = _tls_acl_router(tmp_path, "cam0", "listener")
     device_conf = localise("device-tls.json5", certs, port, tmp_path)
     listener_conf = localise("listener-tls.json5", certs, port, tmp_path)
     got: list[int] = []
