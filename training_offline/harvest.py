@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from edge.errors import EdgeError
+from edge.features.orb import features_for_size
 from edge.record.outlier_log import OutlierLogFrame, OutlierLogReader
 
 log = logging.getLogger(__name__)
@@ -117,20 +118,34 @@ def default_grid_px(width: int) -> float:
 
 
 # -- running the SLAM ------------------------------------------------------------------------
-def slam_command(recording: Path, log_path: Path) -> list[str]:
-    """The runtime's command line for one labelling run."""
-    return [sys.executable, "-m", "edge.cli", "--replay", str(recording), "--mono",
-            "--mask", "none", "--outlier-log", str(log_path), "--no-publish"]
+def harvest_features(width: int, height: int, scale: float) -> int:
+    """Keypoint budget of a labelling run: ``scale`` times the runtime's for the image size.
+
+    Offline, time is cheap and labels are not: a denser set of keypoints puts more labelled
+    matches on a small object (easy_dragon, about 3,000 px at 752x480: 5-10 labelled matches
+    at the runtime's 1,200 keypoints, 25-33 at twice that), so its outliers form a cluster a
+    window can score.
+    """
+    return max(1, round(scale * features_for_size(width, height)))
+
+
+def slam_command(recording: Path, log_path: Path, features: int | None = None) -> list[str]:
+    """The runtime's command line for one labelling run (``features``: its keypoint budget,
+    None for the runtime's default)."""
+    cmd = [sys.executable, "-m", "edge.cli", "--replay", str(recording), "--mono",
+           "--mask", "none", "--outlier-log", str(log_path), "--no-publish"]
+    return cmd if features is None else [*cmd, "--features", str(features)]
 
 
 def run_slam(recording: Path, out_dir: Path, runs: int, jobs: int,
-             on_done: Callable[[int], None] | None = None) -> list[Path]:
+             on_done: Callable[[int], None] | None = None,
+             features: int | None = None) -> list[Path]:
     """Run the monocular SLAM ``runs`` times (``jobs`` at once); the outlier logs' paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"run{r}.olog" for r in range(runs)]
 
     def one(r: int) -> None:
-        cmd = slam_command(recording, paths[r])
+        cmd = slam_command(recording, paths[r], features)
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
         (out_dir / f"run{r}.log").write_text(proc.stdout + proc.stderr)
         if proc.returncode != 0:

@@ -34,6 +34,7 @@ from training_offline.harvest import (
     check_initialised,
     default_grid_px,
     default_min_runs,
+    harvest_features,
     merge_runs,
     read_logs,
     run_slam,
@@ -81,6 +82,7 @@ class TrainerConfig:
 
     runs: int = 5
     jobs: int = 0  # 0: the number of CPU cores
+    harvest_feature_scale: float = 2.0  # labelling runs' keypoints / the runtime's default
     min_runs: int | None = None  # None: a majority of the runs
     motion_gap_at_30hz: int = 9  # frames over which an outlier's motion is checked (6 at 20 Hz)
     motion_px_1280: float = 3.0  # ... and the residual that counts as moving, at 1280 px wide
@@ -147,7 +149,9 @@ def harvest_step(rec: Path, name: str, fp: str, work: Path, cfg: TrainerConfig,
                  progress: Progress) -> tuple[Harvest, str]:
     runs = cfg.runs
     min_runs = cfg.min_runs or default_min_runs(runs)
-    params = {"runs": runs, "min_runs": min_runs, "recording": fp,
+    with _images(rec) as imgs:
+        features = harvest_features(imgs.width, imgs.height, cfg.harvest_feature_scale)
+    params = {"runs": runs, "min_runs": min_runs, "recording": fp, "features": features,
               "code": code_key("training_offline.harvest", "edge.record.outlier_log"),
               "slam": package_key("edge.slam", "edge.features")}
     step = StepDir(work / "harvest", name, stable_key("harvest", params), params)
@@ -164,7 +168,7 @@ def harvest_step(rec: Path, name: str, fp: str, work: Path, cfg: TrainerConfig,
         progress("harvest", name, done[0], runs)
 
     progress("harvest", name, 0, runs)
-    paths = run_slam(rec, out, runs, min(jobs, runs), tick)
+    paths = run_slam(rec, out, runs, min(jobs, runs), tick, features)
     logs, K, w, h = read_logs(paths)
     check_initialised(logs, rec)
     hv = merge_runs(logs, K, w, h, min_runs, default_grid_px(w))

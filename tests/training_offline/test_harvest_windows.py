@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from tests.training_offline.synthetic import H, K, W, consensus_scene, log_frame
-from training_offline.harvest import HarvestError, check_initialised, default_min_runs, merge_runs
+from training_offline.harvest import (
+    HarvestError,
+    check_initialised,
+    default_min_runs,
+    harvest_features,
+    merge_runs,
+    slam_command,
+)
 from training_offline.windows import (
     WindowParams,
     rotation_homography,
@@ -54,6 +61,39 @@ def test_never_initialised_is_one_clear_error() -> None:
     runs = [[log_frame(i, np.zeros((0, 2)), np.zeros(0, bool), None) for i in range(3)]]
     with pytest.raises(HarvestError, match="never initialised in 1 run"):
         check_initialised(runs, Path("rec"))
+
+
+def test_harvest_budget_scales_with_the_image_and_reaches_the_slam() -> None:
+    assert harvest_features(752, 480, 2.0) == 2400  # the runtime's 1200 at 752x480, twice
+    assert harvest_features(1280, 720, 1.0) == 3064
+    cmd = slam_command(Path("rec"), Path("run0.olog"), 2400)
+    assert cmd[cmd.index("--features") + 1] == "2400"
+    assert "--features" not in slam_command(Path("rec"), Path("run0.olog"))
+
+
+def test_denser_harvest_labels_more_of_a_small_object(tmp_path: Path) -> None:
+    """easy_dragon's dragon (about 3,000 px of 360,000): the runtime's budget labels a handful
+    of matches on it, twice the budget several times more (what lets its windows fire)."""
+    import subprocess
+
+    from bench.trainer_eval import ground_truth
+    from edge.mask.filter import dynamic_at
+    from edge.record.outlier_log import OutlierLogReader
+
+    rec = Path(__file__).resolve().parents[2] / "recordings" / "easy_dragon"
+    gt, _, _ = ground_truth(rec)
+    on_dragon = {}
+    for features in (None, harvest_features(752, 480, 2.0)):
+        log = tmp_path / f"{features}.olog"
+        cmd = [*slam_command(rec, log, features), "--max-frames", "24", "--sync-mapping"]
+        subprocess.run(cmd, check=True, capture_output=True)
+        n = 0
+        for f in OutlierLogReader(log):
+            g = gt[f.frame_index]
+            if f.frame_index >= 12 and g is not None and f.entries.size:
+                n += int(dynamic_at(f.xy, g).sum())
+        on_dragon[features] = n
+    assert on_dragon[2400] >= 2 * on_dragon[None] > 0, on_dragon
 
 
 def test_window_grid_scales_with_width() -> None:
