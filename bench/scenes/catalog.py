@@ -1,7 +1,8 @@
 """The paper's scene categories, camera presets, and the scene a name and a seed stand for.
 
 Names are ``<category>_<object>``: ``static_book``, and ``easy_``, ``hard_``, ``veryhard_``,
-``staticcam_`` followed by ``dragon``, ``dromedary`` or ``car``.
+``staticcam_`` followed by ``dragon``, ``dromedary``, ``car`` or ``robot`` (held out: in no
+committed sample).
 
 * ``static``: a static book close to the camera, the camera moves (ground-truth mask all zero);
 * ``easy``: the object moves but covers a small part of the image;
@@ -41,9 +42,12 @@ Matrix = NDArray[np.float64]
 
 CATEGORIES = ("static", "easy", "hard", "veryhard", "staticcam")
 DYNAMIC_OBJECTS = ("dragon", "dromedary", "car")
+#: Objects of no committed sample (so no shipped model learnt them): rendered on demand to check
+#: the trainer and the runtime on an object they were not developed on.
+HELD_OUT_OBJECTS = ("robot",)
 SCENE_NAMES: tuple[str, ...] = (
     "static_book",
-    *(f"{c}_{o}" for c in CATEGORIES[1:] for o in DYNAMIC_OBJECTS),
+    *(f"{c}_{o}" for c in CATEGORIES[1:] for o in (*DYNAMIC_OBJECTS, *HELD_OUT_OBJECTS)),
 )
 
 

@@ -1,4 +1,5 @@
-"""The scene's bodies, built from textured boxes: the room, props, dragon, dromedary, car, book.
+"""The scene's bodies, built from textured boxes: the room, props, dragon, dromedary, car, robot,
+book.
 
 Object frames: origin at the centre of the footprint on the support, x along the object's length
 (towards the head or the bonnet), y down, z across. Sizes are metres for ``scale = 1`` (toys about
@@ -7,7 +8,7 @@ real depth structure (legs, neck, wings, wheels stand out from the body).
 
 Each class has its own texture statistics (see :mod:`bench.scenes.textures`): the room and its
 props are ``mondrian`` / ``furniture``; dragon ``scales``, dromedary ``spots``, car ``stripes``,
-book ``text``.
+book ``text``, robot ``rivets`` (held out of the committed samples).
 """
 
 from __future__ import annotations
@@ -58,6 +59,16 @@ _DROMEDARY: list[Part] = [
     ((-0.095, -0.08, 0.04), (0.035, 0.16, 0.035)),
     ((-0.095, -0.08, -0.04), (0.035, 0.16, 0.035)),
 ]
+_ROBOT: list[Part] = [
+    ((0.00, -0.06, 0.045), (0.06, 0.12, 0.05)),  # legs
+    ((0.00, -0.06, -0.045), (0.06, 0.12, 0.05)),
+    ((0.00, -0.20, 0.00), (0.11, 0.16, 0.17)),  # torso
+    ((0.00, -0.20, 0.115), (0.05, 0.14, 0.05)),  # arms
+    ((0.00, -0.20, -0.115), (0.05, 0.14, 0.05)),
+    ((0.06, -0.22, 0.00), (0.02, 0.06, 0.10)),  # chest panel
+    ((0.00, -0.325, 0.00), (0.09, 0.08, 0.09)),  # head
+    ((0.00, -0.385, 0.00), (0.015, 0.04, 0.015)),  # antenna
+]
 _CAR: list[Part] = [
     ((0.00, -0.065, 0.00), (0.42, 0.075, 0.19)),  # chassis
     ((-0.03, -0.135, 0.00), (0.21, 0.065, 0.165)),  # cabin
@@ -100,6 +111,15 @@ def car(scale: float, rng: np.random.Generator, object_id: int = DYNAMIC_ID) -> 
     return Body("car", tuple(_parts(_CAR, "stripes", scale, rng)), object_id)
 
 
+def robot(scale: float, rng: np.random.Generator, object_id: int = DYNAMIC_ID) -> Body:
+    """A toy robot: two legs, a torso with a chest panel, two arms, a head with an antenna.
+
+    Held out: no committed sample shows it, so a model trained on the samples never saw it; its
+    scenes (``easy_robot``, ``hard_robot``, ...) are rendered on demand to check the trainer on an
+    object it was not developed on."""
+    return Body("robot", tuple(_parts(_ROBOT, "rivets", scale, rng)), object_id)
+
+
 def book(scale: float, rng: np.random.Generator, object_id: int = STATIC_ID) -> Body:
     """A book standing upright, its cover facing -z (towards a camera in front of it)."""
     parts: list[Part] = [((0.0, -0.15, 0.0), (0.22, 0.30, 0.04))]
@@ -110,6 +130,7 @@ OBJECT_MAKERS: dict[str, Callable[[float, np.random.Generator, int], Body]] = {
     "dragon": dragon,
     "dromedary": dromedary,
     "car": car,
+    "robot": robot,
     "book": book,
 }
 

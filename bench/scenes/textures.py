@@ -8,7 +8,9 @@ from the room, so each class has its own look:
 * ``scales`` (dragon): rows of overlapping outlined discs, like fish scales;
 * ``spots`` (dromedary): dark random ellipses on a sandy base;
 * ``stripes`` (car): panels of diagonal stripes and checkerboards;
-* ``text`` (book): rows of short dark strokes on a light page, like print.
+* ``text`` (book): rows of short dark strokes on a light page, like print;
+* ``rivets`` (robot, held out of the committed samples: an object no model here was trained
+  on): dark metal plates with bright bolt heads at their corners and concentric rings.
 
 Every generator is deterministic: the same ``rng`` state gives the same texture. Sizes are given
 in metres with a texel density so that pattern scales are physical (a scale is 2 cm wide whatever
@@ -175,6 +177,32 @@ def text(h: int, w: int, tpm: float, rng: np.random.Generator) -> Texture:
     return img
 
 
+def rivets(h: int, w: int, tpm: float, rng: np.random.Generator) -> Texture:
+    """Robot shell: 7 cm metal plates of their own grey, outlined, a bolt head at each corner and
+    a few concentric rings (dials, vents) on some of them."""
+    img = _canvas(h, w, 70)
+    plate = max(4.0, 0.07 * tpm)
+    rows, cols = int(h / plate) + 1, int(w / plate) + 1
+    greys = rng.integers(45, 115, size=(rows, cols))
+    bolt = max(1, round(0.004 * tpm))
+    ring_step = max(2, round(0.006 * tpm))
+    for j in range(rows):
+        for i in range(cols):
+            x0, y0 = int(i * plate), int(j * plate)
+            x1, y1 = int((i + 1) * plate) - 1, int((j + 1) * plate) - 1
+            cv2.rectangle(img, (x0, y0), (x1, y1), int(greys[j, i]), -1)
+            cv2.rectangle(img, (x0, y0), (x1, y1), 25, max(1, round(0.003 * tpm)))
+            inset = max(2, round(0.008 * tpm))
+            for bx, by in ((x0 + inset, y0 + inset), (x1 - inset, y0 + inset),
+                           (x0 + inset, y1 - inset), (x1 - inset, y1 - inset)):
+                cv2.circle(img, (bx, by), bolt, 215, -1)
+            if rng.random() < 0.4:
+                c = ((x0 + x1) // 2, (y0 + y1) // 2)
+                for k, rr in enumerate(range(int(0.3 * plate), 1, -ring_step)):
+                    cv2.circle(img, c, rr, 200 if k % 2 == 0 else int(greys[j, i]), -1)
+    return img
+
+
 MAKERS: dict[str, TextureMaker] = {
     "mondrian": mondrian,
     "furniture": partial(mondrian, small_per_m2=12.0),
@@ -182,6 +210,7 @@ MAKERS: dict[str, TextureMaker] = {
     "spots": spots,
     "stripes": stripes,
     "text": text,
+    "rivets": rivets,
 }
 
 

@@ -8,7 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.scenes.catalog import DYNAMIC_OBJECTS, SCENE_NAMES, SceneParams, build_scene
+from bench.scenes.catalog import (
+    DYNAMIC_OBJECTS,
+    HELD_OUT_OBJECTS,
+    SCENE_NAMES,
+    SceneParams,
+    build_scene,
+)
 from bench.scenes.geometry import CarriedMotion
 from bench.scenes.sequence import SequenceRenderer, metadata
 from edge.transforms import invert_T
@@ -114,14 +120,14 @@ def _object_share(name: str, indices: list[int]) -> tuple[list[float], list[floa
 
 
 @pytest.mark.parametrize("cat", ["hard", "veryhard", "staticcam"])
-@pytest.mark.parametrize("obj", DYNAMIC_OBJECTS)
+@pytest.mark.parametrize("obj", [*DYNAMIC_OBJECTS, *HELD_OUT_OBJECTS])
 def test_close_object_carries_most_corners_while_it_moves(cat: str, obj: str) -> None:
     area, corners = _object_share(f"{cat}_{obj}", [70, 110])
     assert min(corners) > 0.5  # consensus inversion: the object outvotes the background
     assert min(area) > 0.2
 
 
-@pytest.mark.parametrize("obj", DYNAMIC_OBJECTS)
+@pytest.mark.parametrize("obj", [*DYNAMIC_OBJECTS, *HELD_OUT_OBJECTS])
 def test_easy_object_covers_a_small_part(obj: str) -> None:
     area, corners = _object_share(f"easy_{obj}", [70, 110])
     assert min(area) > 0.002 and max(area) < 0.05
