@@ -7,6 +7,16 @@ rotation homography ``H = K R_ba K⁻¹``. :class:`PairGeometry` picks the model
 agree with and measures, per point or per pixel, the distance (px) from what a static world would
 give. Flow is Lucas–Kanade for points (the SLAM's keypoints are corners) and DIS for dense maps;
 both are checked forward–backward and unreliable pixels are flagged.
+
+**Consensus by area, not by keypoints** (:func:`static_world`). The SLAM's poses are a consensus
+of its *keypoints*; an object with a corner-rich texture (a robot's bolts and dials) may hold a
+third of them while covering 1 % of the image, and once it moves the monocular SLAM partly follows
+it: with those poses the background looked moving and the object still (a 1280x720 recording
+whose monocular run drifted 166 mm). So the static world's motion is fitted to the images
+themselves: corners spread evenly over the image (one per ``spacing`` px,
+:func:`cv2.goodFeaturesToTrack`), tracked by Lucas–Kanade, a fundamental matrix and a homography
+by RANSAC — a compact object holds a few of those corners, the background the rest. The SLAM's
+poses are the fallback when too few corners track.
 """
 
 from __future__ import annotations
@@ -98,6 +108,52 @@ def choose_model(geom: PairGeometry, img_a: U8, img_b: U8, static_xy: NDArray[np
     return geom.without_translation() if float(np.median(rot)) < max_rot_px else geom
 
 
+#: Corners fitted per image pair, at least this many tracked for a fit (else: the SLAM's poses).
+_FIT_CORNERS = 600
+_FIT_MIN_TRACKED = 30
+#: The homography model is taken when it explains this share of what the epipolar one explains
+#: (the stricter model: a camera that barely translates, or a planar view).
+_H_SHARE = 0.95
+
+
+def fit_geometry(img_a: U8, img_b: U8) -> PairGeometry | None:
+    """The static world's motion a → b fitted to image corners spread over the whole image (see
+    the module doc): ``PairGeometry(H, None)`` when a homography explains the corners, else
+    ``PairGeometry(H, F)``; None when too few corners track."""
+    w = img_a.shape[1]
+    scale = max(w / 1280.0, 0.5)
+    spacing = max(8.0, 32.0 * w / 1280.0)
+    pts = cv2.goodFeaturesToTrack(img_a, _FIT_CORNERS, 0.005, spacing, blockSize=5)
+    if pts is None or len(pts) < _FIT_MIN_TRACKED:
+        return None
+    xa = pts.reshape(-1, 2).astype(np.float64)
+    xb, ok = track_points(img_a, img_b, xa)
+    if ok.sum() < _FIT_MIN_TRACKED:
+        return None
+    xa, xb = xa[ok], xb[ok]
+    thr = 1.0 * scale
+    Hm, inl_h = cv2.findHomography(xa, xb, cv2.RANSAC, thr, maxIters=2000, confidence=0.999)
+    if Hm is None:
+        return None
+    n_h = int(inl_h.sum())
+    Fm, inl_f = cv2.findFundamentalMat(xa, xb, cv2.FM_RANSAC, thr, 0.999, 2000)
+    if Fm is None or Fm.shape != (3, 3) or int(inl_f.sum()) * _H_SHARE <= n_h:
+        return PairGeometry(np.asarray(Hm, np.float64), None)
+    return PairGeometry(np.asarray(Hm, np.float64), np.asarray(Fm, np.float64))
+
+
+def static_world(K: F64, T_world_a: F64, T_world_b: F64, img_a: U8, img_b: U8,
+                 static_xy: NDArray[np.floating]) -> PairGeometry:
+    """The model a static point's motion a → b follows: fitted to the images
+    (:func:`fit_geometry`), or from the SLAM's poses when that fit is impossible
+    (:func:`choose_model` with the SLAM's inliers ``static_xy``)."""
+    fitted = fit_geometry(img_a, img_b)
+    if fitted is not None:
+        return fitted
+    return choose_model(PairGeometry.from_poses(K, T_world_a, T_world_b), img_a, img_b,
+                        static_xy)
+
+
 def point_motion(geom: PairGeometry, img_a: U8, img_b: U8, xy: NDArray[np.floating]
                  ) -> tuple[F64, NDArray[np.bool_]]:
     """``(n,)`` px residual of each point's motion a → b, and where it could be measured."""
@@ -168,8 +224,7 @@ def label_motion(h: Harvest, images: Callable[[int], U8], gap: int, min_px: floa
         if j < 0 or not tracked[j] or h.map_id[j] != h.map_id[i]:
             continue
         a, b = images(i), images(j)
-        geom = choose_model(PairGeometry.from_poses(h.K, h.T_world_cam[i], h.T_world_cam[j]),
-                            a, b, xy[inl])
+        geom = static_world(h.K, h.T_world_cam[i], h.T_world_cam[j], a, b, xy[inl])
         res, ok = point_motion(geom, a, b, xy)
         off = int(h.offsets[i])
         out[off:off + xy.shape[0]] = ok & (res > min_px)

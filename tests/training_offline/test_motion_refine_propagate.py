@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from edge.transforms import so3_exp
 from tests.training_offline.synthetic import H, K, W, moving_square_video
 from training_offline.harvest import Harvest
-from training_offline.motion import PairGeometry, dense_motion, point_motion
+from training_offline.motion import PairGeometry, dense_motion, point_motion, static_world
 from training_offline.propagate import (
     PropagateParams,
     propagate,
@@ -69,6 +70,29 @@ def test_point_and_dense_motion_find_the_moving_square() -> None:
     # before the onset nothing moves
     res0, ok0 = dense_motion(g, frames[2], frames[5])
     assert np.median(res0[ok0 & masks[2]]) < 0.5
+
+
+def test_static_world_is_fitted_to_the_images_not_to_a_fooled_slam() -> None:
+    """A monocular SLAM that followed a corner-rich object reports a camera motion that makes
+    the object look still and the background move; the model fitted to corners spread over the
+    image (consensus by area) flags the object and only the object."""
+    frames, masks = moving_square_video(speed=2.5)
+    a, b = 15, 18  # the square moves 7.5 px to the right between them
+    # the SLAM's (wrong) rotation: the one that carries the square's pixels with it
+    fooled = np.eye(4)
+    fooled[:3, :3] = so3_exp(np.array([0.0, -np.arctan(7.5 / K[0, 0]), 0.0]))
+    sq = np.array([[330.0, 180.0], [315.0, 165.0], [345.0, 195.0]])
+    bg = np.array([[100.0, 100.0], [500.0, 300.0], [150.0, 300.0], [560.0, 60.0]])
+    pts = np.vstack([sq, bg])
+    slam = PairGeometry.from_poses(K, np.eye(4), fooled)
+    res, ok = point_motion(slam, frames[a], frames[b], pts)
+    assert ok.all() and (res[:3] < 1.0).all() and (res[3:] > 5.0).all()  # fooled
+    g = static_world(K, np.eye(4), fooled, frames[a], frames[b], bg)
+    res, ok = point_motion(g, frames[a], frames[b], pts)
+    assert ok.all() and (res[:3] > 5.0).all() and (res[3:] < 0.5).all(), res
+    dres, dok = dense_motion(g, frames[a], frames[b])
+    assert np.median(dres[masks[a] & dok]) > 5.0
+    assert np.median(dres[~masks[a] & dok]) < 0.5
 
 
 def _still_harvest(n: int) -> Harvest:
