@@ -29,6 +29,7 @@ from edge.features.orb import OrbConfig
 from edge.features.types import Keypoints
 from edge.image_check import BLIND_KINDS, BlindKind, ImageCheck
 from edge.mask.base import MaskProvider, NullMask
+from edge.native_threads import limit_blas_threads
 from edge.publish.base import NullPublisher, Publisher
 from edge.record.outlier_log import OutlierLogWriter
 from edge.slam.frame import Frame
@@ -70,6 +71,9 @@ class RuntimeConfig:
     max_keyframes: int = 200
     min_init_points: int = 100
     model_id: str = "none"
+    #: Threads numpy's BLAS may use (process-wide, set when the runtime is built; None: as
+    #: they are). 1: the runtime's own threads are the parallelism (:mod:`edge.native_threads`).
+    blas_threads: int | None = 1
 
 
 @dataclass(frozen=True)
@@ -166,6 +170,8 @@ class EdgeRuntime:
     ) -> None:
         """``camera_dropped``: how many frames the live camera dropped so far (the status
         message's ``dropped_frames``; :class:`edge.sources.newest.NewestFrames`); None: 0."""
+        if config.blas_threads is not None:
+            limit_blas_threads(config.blas_threads)
         self.rectifier = rectifier
         self._camera_dropped = camera_dropped
         self.camera = rectifier.camera
