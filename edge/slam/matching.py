@@ -43,7 +43,11 @@ def hamming_matrix(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> I64:
 
 
 class KeypointGrid:
-    """Keypoints bucketed in square cells, for "which keypoints lie near (u, v)" queries."""
+    """Keypoints bucketed in square cells, for "which keypoints lie near (u, v)" queries.
+
+    Cells are numbered row by row; the keypoints are sorted by cell, so the cells ``x0..x1``
+    of one row of cells hold ONE contiguous run of the sorted keypoints (``ptr``).
+    """
 
     def __init__(self, xy: F64, width: int, height: int, cell_px: float = 16.0) -> None:
         self.cell = float(cell_px)
@@ -54,50 +58,41 @@ class KeypointGrid:
         cell_id = cy * self.ncx + cx
         self.order = np.argsort(cell_id, kind="stable")
         counts = np.bincount(cell_id, minlength=self.ncx * self.ncy)
-        self.start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-        self.count = counts.astype(np.int64)
+        #: ``(cells + 1,)``: the keypoints of cell ``c`` are ``order[ptr[c]:ptr[c + 1]]``.
+        self.ptr = np.zeros(counts.shape[0] + 1, np.int64)
+        np.cumsum(counts, out=self.ptr[1:])
         self.xy = xy
+        self._x = np.ascontiguousarray(xy[self.order, 0])  # in the sorted order
+        self._y = np.ascontiguousarray(xy[self.order, 1])
 
     def pairs_within(self, uv: F64, radius: F64) -> tuple[I64, I64]:
         """``(query, keypoint)`` index pairs with ``|dx| <= r`` and ``|dy| <= r`` (a box).
 
-        ``uv``: ``(m, 2)`` query pixels; ``radius``: ``(m,)`` pixels.
+        ``uv``: ``(m, 2)`` query pixels; ``radius``: ``(m,)`` pixels. The candidates are the
+        keypoints of the cells the box touches: one run of the sorted keypoints per query and
+        row of cells. Pairs come grouped by query (ascending), in no particular order within.
         """
         m = uv.shape[0]
         if m == 0 or self.xy.shape[0] == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        x0 = np.clip(np.floor((uv[:, 0] - radius) / self.cell), 0, self.ncx - 1).astype(np.int64)
-        x1 = np.clip(np.floor((uv[:, 0] + radius) / self.cell), 0, self.ncx - 1).astype(np.int64)
-        y0 = np.clip(np.floor((uv[:, 1] - radius) / self.cell), 0, self.ncy - 1).astype(np.int64)
-        y1 = np.clip(np.floor((uv[:, 1] + radius) / self.cell), 0, self.ncy - 1).astype(np.int64)
-        sx = x1 - x0 + 1
-        sy = y1 - y0 + 1
-        q_parts: list[I64] = []
-        c_parts: list[I64] = []
-        # queries are grouped by how many cells their box spans, so a few big boxes do not
-        # make every query scan as many cells as the biggest one
-        key = sx * 4096 + sy
-        for k in np.unique(key).tolist():
-            span_x, span_y = divmod(int(k), 4096)
-            g = np.flatnonzero(key == k)
-            ox, oy = np.meshgrid(np.arange(span_x), np.arange(span_y))
-            cx = x0[g, None] + ox.reshape(1, -1)
-            cy = y0[g, None] + oy.reshape(1, -1)
-            q_parts.append(np.repeat(g, span_x * span_y))
-            c_parts.append((cy * self.ncx + cx).reshape(-1))
-        q = np.concatenate(q_parts)
-        cells = np.concatenate(c_parts)
-        cnt = self.count[cells]
+        u, v = uv[:, 0], uv[:, 1]
+        x0 = np.clip(np.floor((u - radius) / self.cell), 0, self.ncx - 1).astype(np.int64)
+        x1 = np.clip(np.floor((u + radius) / self.cell), 0, self.ncx - 1).astype(np.int64)
+        y0 = np.clip(np.floor((v - radius) / self.cell), 0, self.ncy - 1).astype(np.int64)
+        y1 = np.clip(np.floor((v + radius) / self.cell), 0, self.ncy - 1).astype(np.int64)
+        n_rows = y1 - y0 + 1
+        q = np.repeat(np.arange(m), n_rows)
+        row = np.arange(q.size) - np.repeat(np.cumsum(n_rows) - n_rows - y0, n_rows)
+        begin = self.ptr[row * self.ncx + x0[q]]
+        cnt = self.ptr[row * self.ncx + x1[q] + 1] - begin
         total = int(cnt.sum())
         if total == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
         qi = np.repeat(q, cnt)
-        offs = np.repeat(np.cumsum(cnt) - cnt, cnt)
-        within = np.arange(total) - offs
-        ki = self.order[np.repeat(self.start[cells], cnt) + within]
-        d = np.abs(self.xy[ki] - uv[qi])
-        keep = (d[:, 0] <= radius[qi]) & (d[:, 1] <= radius[qi])
-        return qi[keep].astype(np.int64), ki[keep].astype(np.int64)
+        pos = np.arange(total) + np.repeat(begin - (np.cumsum(cnt) - cnt), cnt)
+        r = radius[qi]
+        keep = (np.abs(self._x[pos] - u[qi]) <= r) & (np.abs(self._y[pos] - v[qi]) <= r)
+        return qi[keep], self.order[pos[keep]].astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -260,7 +255,7 @@ def search_by_projection(
     qi, ki = grid.pairs_within(uv, radius)
     keep = available[ki] & (np.abs(kp_octave[ki] - level[qi]) <= 1)
     ur_kp = kp_u_right[ki]
-    ur_pred = u[qv][qi] - bf / zs[qv][qi]
+    ur_pred = (u[qv] - bf / zs[qv])[qi]
     keep &= ~(np.isfinite(ur_kp) & (np.abs(ur_kp - ur_pred) > radius[qi]))
     qi, ki = qi[keep], ki[keep]
     d = hamming(query.descriptor[qv[qi]], kp_desc[ki])

@@ -10,7 +10,8 @@ trainer learns from. A match whose point is not in front of the camera at the cu
 is left out of that iteration's normal equations (its projection, and so its Jacobian, is
 meaningless there) and is an outlier at the end of the round.
 
-Everything is vectorised: one ``(n, 3, 6)`` Jacobian per iteration, ``H = J^T W J`` by einsum.
+Everything is vectorised: per iteration the ``(6, 3n)`` Jacobian is written out column by column
+(no ``(n, 3, 3)`` chain rule) and ``H = J W J^T`` is one matrix product.
 """
 
 from __future__ import annotations
@@ -81,48 +82,83 @@ MIN_DEPTH_M: float = 1e-6
 #: even under the Huber kernel. (Scale-free, so it holds for monocular maps too.)
 MIN_DEPTH_OF_MEDIAN: float = 0.01
 
+_DIAG = np.diag_indices(6)
 
-def _residuals_and_jacobian(
-    T: F64, obs: PoseObservations, stereo: NDArray[np.bool_], cam: RectifiedCamera
-) -> tuple[F64, F64, NDArray[np.bool_]]:
-    """Residuals ``e = obs - proj`` ``(n, 3)`` (third row 0 for mono), ``de/dxi`` ``(n, 3, 6)``
-    and ``front`` ``(n,)``: the point is in front of the camera. Rows of points not in front
-    are zero (in ``e`` and ``J``), so they add nothing to the normal equations; "in front"
-    here also asks for :data:`MIN_DEPTH_OF_MEDIAN` of the median depth."""
-    Xc = obs.points_world @ T[:3, :3].T + T[:3, 3]
-    front = Xc[:, 2] > MIN_DEPTH_M
+
+def _depth_ok(z: F64) -> NDArray[np.bool_]:
+    """``(n,)`` the camera-frame depths that count as in front for one iteration: above
+    :data:`MIN_DEPTH_M` and above :data:`MIN_DEPTH_OF_MEDIAN` of the median of those."""
+    zmin = float(z.min()) if z.size else 0.0
+    if zmin > MIN_DEPTH_M and zmin > MIN_DEPTH_OF_MEDIAN * float(z.max()):
+        return np.ones(z.shape[0], dtype=bool)  # all pass: the median is at most the maximum
+    front = z > MIN_DEPTH_M
     if front.any():
-        front &= Xc[:, 2] > MIN_DEPTH_OF_MEDIAN * float(np.median(Xc[front, 2]))
-    Xc = np.where(front[:, None], Xc, [0.0, 0.0, 1.0])
-    x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
+        front &= z > MIN_DEPTH_OF_MEDIAN * float(np.median(z[front]))
+    return front
+
+
+def _normal_equations(
+    T: F64, pw_t: F64, uv_t: F64, u_right: F64, stereo: NDArray[np.bool_], inv_sigma2: F64,
+    delta2: F64 | None, cam: RectifiedCamera,
+) -> tuple[F64, F64, int]:
+    """Gauss-Newton normal equations ``H dx = -g`` of the weighted (robust when ``delta2``
+    is given: Huber with ``delta^2 = delta2``) reprojection error at ``T``.
+
+    ``pw_t`` ``(3, n)`` world points, ``uv_t`` ``(2, n)`` pixels, ``u_right`` ``(n,)`` (NaN for
+    mono), ``stereo`` ``(n,)``, ``inv_sigma2`` ``(n,)``. Residuals ``e = obs - proj`` (third
+    row 0 for mono); the Jacobian ``de/dxi`` of a left perturbation is written out row by row
+    (ORB-SLAM2 / g2o's ``EdgeStereoSE3ProjectXYZOnlyPose``), points not in front
+    (:func:`_depth_ok`) weigh nothing. Returns ``H`` ``(6, 6)``, ``g`` ``(6,)`` and how many
+    points are in front.
+    """
+    R, t = T[:3, :3], T[:3, 3]
+    xc = R @ pw_t + t[:, None]  # (3, n)
+    x, y, z = xc[0], xc[1], xc[2]
+    front = _depth_ok(z)
+    n_front = int(front.sum())
+    all_front = n_front == z.shape[0]
+    if not all_front:  # as if at (0, 0, 1), weight 0
+        x, y, z = np.where(front, x, 0.0), np.where(front, y, 0.0), np.where(front, z, 1.0)
+    fx, fy, bf = cam.fx, cam.fy, cam.bf
     inv_z = 1.0 / z
-    u = cam.fx * x * inv_z + cam.cx
-    v = cam.fy * y * inv_z + cam.cy
-    ur = u - cam.bf * inv_z
-    e = np.zeros((Xc.shape[0], 3))
-    e[:, 0] = obs.uv[:, 0] - u
-    e[:, 1] = obs.uv[:, 1] - v
-    e[:, 2] = np.where(stereo, obs.u_right - ur, 0.0)
-    # d(proj)/dXc, rows u, v, ur
-    inv_z2 = inv_z * inv_z
-    dP = np.zeros((Xc.shape[0], 3, 3))
-    dP[:, 0, 0] = cam.fx * inv_z
-    dP[:, 0, 2] = -cam.fx * x * inv_z2
-    dP[:, 1, 1] = cam.fy * inv_z
-    dP[:, 1, 2] = -cam.fy * y * inv_z2
-    dP[:, 2, 0] = cam.fx * inv_z
-    dP[:, 2, 2] = -(cam.fx * x - cam.bf) * inv_z2
-    dP[:, 2, :] *= stereo[:, None]
-    # dXc/dxi = [I, -[Xc]x] for a left perturbation
-    J = np.empty((Xc.shape[0], 3, 6))
-    J[:, :, :3] = -dP
-    # -dP @ (-[X]x) = dP @ [X]x ; [X]x columns: c0=(0,z,-y), c1=(-z,0,x), c2=(y,-x,0)
-    J[:, :, 3] = dP[:, :, 1] * z[:, None] - dP[:, :, 2] * y[:, None]
-    J[:, :, 4] = -dP[:, :, 0] * z[:, None] + dP[:, :, 2] * x[:, None]
-    J[:, :, 5] = dP[:, :, 0] * y[:, None] - dP[:, :, 1] * x[:, None]
-    e[~front] = 0.0
-    J[~front] = 0.0
-    return e, J, front
+    xz, yz = x * inv_z, y * inv_z
+    u = fx * xz + cam.cx
+    n = z.shape[0]
+    e = np.empty((3, n))
+    e[0] = uv_t[0] - u
+    e[1] = uv_t[1] - (fy * yz + cam.cy)
+    e[2] = np.where(stereo, u_right - (u - bf * inv_z), 0.0)
+    w = inv_sigma2
+    if not all_front:
+        e[:, ~front] = 0.0
+        w = np.where(front, w, 0.0)
+    if delta2 is not None:
+        c2 = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) * w
+        w = np.where(c2 > delta2, w * np.sqrt(delta2 / np.maximum(c2, 1e-12)), w)
+    # rows u, v, u_right of de/dxi, xi = (rho, phi); q = (proj_x - cx) z, per row
+    a = fx * inv_z
+    qu = fx * xz
+    qr = qu - bf * inv_z
+    J = np.zeros((6, 3, n))
+    J[0, 0] = J[0, 2] = -a
+    J[2, 0] = qu * inv_z
+    J[3, 0] = qu * yz
+    J[4, 0] = -fx - qu * xz
+    J[5, 0] = J[5, 2] = fx * yz
+    J[1, 1] = -fy * inv_z
+    J[2, 1] = fy * yz * inv_z
+    J[3, 1] = fy + fy * yz * yz
+    J[4, 1] = -fy * xz * yz
+    J[5, 1] = -fy * xz
+    J[2, 2] = qr * inv_z
+    J[3, 2] = qr * yz
+    J[4, 2] = -fx - qr * xz
+    Jf = J.reshape(6, 3 * n)
+    w3 = np.empty((3, n))
+    w3[0] = w3[1] = w
+    w3[2] = np.where(stereo, w, 0.0)
+    Jw = Jf * w3.reshape(1, 3 * n)
+    return Jw @ Jf.T, Jw @ e.reshape(3 * n), n_front
 
 
 def edge_chi2(
@@ -138,11 +174,6 @@ def edge_chi2(
     stereo = np.isfinite(obs.u_right)
     er = np.where(stereo, obs.u_right - (u - cam.bf * inv_z), 0.0)
     return (e2 + er * er) * obs.inv_sigma2, front
-
-
-def _subset(obs: PoseObservations, idx: NDArray[np.intp]) -> PoseObservations:
-    return PoseObservations(obs.points_world[idx], obs.uv[idx], obs.u_right[idx],
-                            obs.inv_sigma2[idx])
 
 
 def optimize_pose(
@@ -174,23 +205,16 @@ def optimize_pose(
     for rnd in range(rounds):
         robust = rnd < rounds - 1
         idx = np.flatnonzero(inlier)
-        sub = _subset(obs, idx)
-        st = stereo[idx]
-        delta2 = th[idx]  # Huber delta^2 == threshold
+        pw_t = np.ascontiguousarray(obs.points_world[idx].T)
+        uv_t = np.ascontiguousarray(obs.uv[idx].T)
+        u_right, st, isig = obs.u_right[idx], stereo[idx], obs.inv_sigma2[idx]
+        delta2 = th[idx] if robust else None  # Huber delta^2 == threshold
         for _ in range(iterations):
-            e, J, front = _residuals_and_jacobian(T, sub, st, cam)
-            if int(front.sum()) < MIN_EDGES:
+            H, g, n_front = _normal_equations(T, pw_t, uv_t, u_right, st, isig, delta2, cam)
+            if n_front < MIN_EDGES:
                 break
-            w = sub.inv_sigma2
-            if robust:
-                c2 = (e * e).sum(axis=1) * w
-                w = np.where(c2 > delta2, w * np.sqrt(delta2 / np.maximum(c2, 1e-12)), w)
-            Jf = J.reshape(-1, 6)
-            Jw = Jf * np.repeat(w, 3)[:, None]
-            H = Jw.T @ Jf
-            g = Jw.T @ e.reshape(-1)
-            H[np.diag_indices(6)] *= 1.0 + 1e-6
-            H[np.diag_indices(6)] += 1e-9
+            H[_DIAG] *= 1.0 + 1e-6
+            H[_DIAG] += 1e-9
             try:
                 dx = np.asarray(-np.linalg.solve(H, g), dtype=np.float64)
             except np.linalg.LinAlgError:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from edge.slam.matching import KeypointGrid, best_unique, hamming, hamming_matrix, match_brute_force
 
@@ -28,6 +29,31 @@ def test_grid_finds_exactly_the_keypoints_in_each_box() -> None:
     d = np.abs(xy[None, :, :] - q[:, None, :])
     want = np.argwhere((d[..., 0] <= r[:, None]) & (d[..., 1] <= r[:, None]))
     assert got == {(int(a), int(b)) for a, b in want}
+
+
+@pytest.mark.parametrize("cell", [16.0, 32.0])
+def test_grid_boxes_on_clusters_cell_borders_and_the_image_edge(cell: float) -> None:
+    """Dense clusters, keypoints exactly on cell borders and at the image edge, boxes of up to
+    several cells and past the image: every pair in the box, once, grouped by query."""
+    rng = np.random.default_rng(2)
+    xy = np.concatenate([
+        rng.normal([300, 200], 3, (300, 2)),  # a cluster: many keypoints per cell
+        np.c_[np.arange(0, 640, 16.0), np.full(40, 64.0)],  # on cell borders
+        np.c_[np.full(20, 639.5), np.linspace(0, 479.5, 20)],  # the last column
+        rng.uniform([0, 0], [640, 480], (400, 2)),
+    ])
+    grid = KeypointGrid(xy, 640, 480, cell_px=cell)
+    q = np.concatenate([rng.normal([300, 200], 10, (100, 2)), np.array([[64.0, 64.0],
+                        [0.0, 0.0], [639.9, 479.9], [-30.0, 240.0]]),
+                        rng.uniform([-50, -50], [690, 530], (200, 2))])
+    r = np.concatenate([rng.uniform(0.5, 60, q.shape[0] - 1), [0.0]])
+    qi, ki = grid.pairs_within(q, r)
+    assert np.all(np.diff(qi) >= 0)
+    got = list(zip(qi.tolist(), ki.tolist(), strict=True))
+    assert len(got) == len(set(got))
+    d = np.abs(xy[None, :, :] - q[:, None, :])
+    want = np.argwhere((d[..., 0] <= r[:, None]) & (d[..., 1] <= r[:, None]))
+    assert set(got) == {(int(a), int(b)) for a, b in want}
 
 
 def test_best_unique_keeps_one_match_per_query_and_per_keypoint() -> None:
