@@ -29,7 +29,7 @@ from edge.features.orb import OrbConfig
 from edge.features.types import Keypoints
 from edge.image_check import BLIND_KINDS, BlindKind, ImageCheck
 from edge.mask.base import MaskProvider, NullMask
-from edge.native_threads import limit_blas_threads
+from edge.native_tuning import keep_freed_memory, limit_blas_threads
 from edge.publish.base import NullPublisher, Publisher
 from edge.record.outlier_log import OutlierLogWriter
 from edge.slam.frame import Frame
@@ -72,8 +72,11 @@ class RuntimeConfig:
     min_init_points: int = 100
     model_id: str = "none"
     #: Threads numpy's BLAS may use (process-wide, set when the runtime is built; None: as
-    #: they are). 1: the runtime's own threads are the parallelism (:mod:`edge.native_threads`).
+    #: they are). 1: the runtime's own threads are the parallelism (:mod:`edge.native_tuning`).
     blas_threads: int | None = 1
+    #: Keep freed memory in the process (glibc malloc thresholds, process-wide): no page
+    #: faults for every frame's temporaries (:mod:`edge.native_tuning`).
+    keep_freed_memory: bool = True
 
 
 @dataclass(frozen=True)
@@ -172,6 +175,8 @@ class EdgeRuntime:
         message's ``dropped_frames``; :class:`edge.sources.newest.NewestFrames`); None: 0."""
         if config.blas_threads is not None:
             limit_blas_threads(config.blas_threads)
+        if config.keep_freed_memory:
+            keep_freed_memory()
         self.rectifier = rectifier
         self._camera_dropped = camera_dropped
         self.camera = rectifier.camera

@@ -239,30 +239,35 @@ def _zero_mean_ssd(
 ) -> NDArray[np.float64]:
     """SSD of zero-mean windows: ``(s, k, k)`` left patches against ``n_off`` right shifts.
 
-    ``strip_r`` is ``(s, k, k + n_off - 1)``; window ``o`` is ``strip_r[:, :, o:o + k]``. With
-    ``L' = L - mean(L)`` and ``R'_o = R_o - mean(R_o)``:
-    ``SSD_o = sum L'^2 + sum R'_o^2 - 2 sum L' R_o`` (``sum L' = 0`` makes the cross term need no
-    mean of ``R_o``): a correlation, column by column of the patch (``k`` batched
-    ``(k, n_off)`` products, the fastest of the layouts tried), plus running sums for the right
-    windows. Returns ``(s, n_off)`` float64, non-negative.
+    ``strip_r`` is ``(s, k, k + n_off - 1)``; window ``o`` is ``strip_r[:, :, o:o + k]``. Both
+    hold integer grey levels. With ``n = k * k``, ``L' = L - mean(L)``, ``R'_o = R_o -
+    mean(R_o)``: ``n SSD_o = (n sum L^2 - (sum L)^2) + (n sum R_o^2 - (sum R_o)^2) -
+    2 (n sum L R_o - sum L sum R_o)``. Every sum is an integer below ``2**24`` (``121 * 255**2``),
+    so float32 products and sums are exact in any order and the combination in float64 is
+    exact too: the cost is exact (to the last division), whatever the summation order. The
+    cross sums ``sum L R_o`` are the diagonals of the batched product ``L^T R`` ``(s, k, k +
+    n_off - 1)`` (one BLAS call per window; the fastest of the layouts tried). Returns
+    ``(s, n_off)`` float64, non-negative.
     """
     s, k, _ = patch_l.shape
     n = k * k
-    pl = patch_l - patch_l.reshape(s, n).mean(axis=1)[:, None, None]
-    cross = np.zeros((s, n_off), np.float32)
-    for c in range(k):  # strided views of the strip: no (s, n_off, k*k) copy
-        cross += np.einsum("sro,sr->so", strip_r[:, :, c : c + n_off], pl[:, :, c])
-    # Column sums and their running sums are exact in float32 (integers below 2**24).
-    c1 = np.cumsum(strip_r.sum(axis=1), axis=1)  # (s, k + n_off - 1)
-    c2 = np.cumsum(np.einsum("srx,srx->sx", strip_r, strip_r), axis=1)
-    sum_r = c1[:, k - 1 :].astype(np.float64)  # window sums: c[o + k - 1] - c[o - 1]
-    sum_r[:, 1:] -= c1[:, : n_off - 1]
-    sq_r = c2[:, k - 1 :].astype(np.float64)
-    sq_r[:, 1:] -= c2[:, : n_off - 1]
-    var_r = sq_r - sum_r * sum_r / n  # sum R'_o^2
-    flat_l = pl.reshape(s, n)
-    ssd = np.einsum("sx,sx->s", flat_l, flat_l).astype(np.float64)[:, None] + var_r - 2.0 * cross
-    return np.maximum(ssd, 0.0)
+    prod = np.matmul(patch_l.transpose(0, 2, 1), strip_r)  # [s, c, x] = sum_r L[r, c] R[r, x]
+    lr = prod[:, 0, :n_off].copy()
+    for c in range(1, k):
+        lr += prod[:, c, c : c + n_off]
+    flat = patch_l.reshape(s, n)
+    sl = flat.sum(axis=1, dtype=np.float64)
+    sll = np.einsum("sx,sx->s", flat, flat).astype(np.float64)
+    # column sums of the strip and their running sums give every window's sums
+    c1 = np.zeros((s, k + n_off), np.float64)
+    np.cumsum(np.einsum("srx->sx", strip_r), axis=1, out=c1[:, 1:])
+    c2 = np.zeros((s, k + n_off), np.float64)
+    np.cumsum(np.einsum("srx,srx->sx", strip_r, strip_r), axis=1, out=c2[:, 1:])
+    sr = c1[:, k:] - c1[:, :n_off]
+    srr = c2[:, k:] - c2[:, :n_off]
+    n_ssd = ((n * sll - sl * sl)[:, None] + (n * srr - sr * sr)
+             - 2.0 * (n * lr.astype(np.float64) - sl[:, None] * sr))
+    return np.maximum(n_ssd, 0.0) / n
 
 
 def _rows(flat: NDArray[np.uint8], width: int) -> NDArray[np.uint8]:

@@ -7,7 +7,7 @@ import pytest
 
 from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbExtractor
-from edge.features.stereo_match import StereoMatchConfig, match_stereo
+from edge.features.stereo_match import StereoMatchConfig, _zero_mean_ssd, match_stereo
 from edge.features.types import LEVEL_SCALE, Keypoints, StereoKeypoints
 from tests.edge.features.synthetic import camera, plane_pair
 
@@ -124,3 +124,31 @@ def test_row_candidates_are_exactly_the_pairs_in_band_and_octave() -> None:
     got = set(zip(li.tolist(), rj.tolist(), strict=True))
     assert len(got) == li.size  # no pair twice
     assert got == brute
+
+
+def _ssd_brute(patch: np.ndarray, strip: np.ndarray) -> np.ndarray:
+    """Zero-mean SSD of every shift, in float64, the definition written out."""
+    s, k, width = strip.shape
+    out = np.zeros((s, width - k + 1))
+    lz = patch - patch.mean(axis=(1, 2), keepdims=True)
+    for o in range(width - k + 1):
+        win = strip[:, :, o : o + k]
+        out[:, o] = ((lz - (win - win.mean(axis=(1, 2), keepdims=True))) ** 2).sum(axis=(1, 2))
+    return out
+
+
+def test_window_cost_is_the_exact_zero_mean_ssd() -> None:
+    """Random, flat, saturated and checkerboard windows: the cost equals the float64
+    definition to rounding of the last division (every sum is an exact integer)."""
+    rng = np.random.default_rng(11)
+    k, n_off = 11, 11
+    strips = [rng.integers(0, 256, (300, k, k + n_off - 1)),
+              np.full((3, k, k + n_off - 1), 255), np.zeros((3, k, k + n_off - 1)),
+              np.indices((k, k + n_off - 1)).sum(axis=0)[None] % 2 * 255]
+    strip = np.concatenate([s.reshape(-1, k, k + n_off - 1) for s in strips]).astype(np.float32)
+    patch = np.concatenate([rng.integers(0, 256, (300, k, k)), np.full((3, k, k), 255),
+                            np.zeros((3, k, k)), np.indices((k, k)).sum(axis=0)[None] % 2 * 255]
+                           ).astype(np.float32)
+    got = _zero_mean_ssd(patch, strip, n_off)
+    want = _ssd_brute(patch.astype(np.float64), strip.astype(np.float64))
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-7)
