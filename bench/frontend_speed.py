@@ -49,6 +49,7 @@ from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbExtractor
 from edge.features.stereo_match import match_stereo
 from edge.features.types import LEVEL_SCALE, StereoKeypoints
+from edge.native_tuning import keep_freed_memory, limit_blas_threads
 from edge.sources.replay import open_replay
 from edge.types import GrayImage, RectifiedCamera
 
@@ -327,6 +328,8 @@ def accuracy_table(rows: Sequence[AccuracyRow]) -> str:
 def run(args: argparse.Namespace, say: Callable[[str], None]) -> None:
     """Measure and report through ``say`` (one Markdown block per table)."""
     cv2.setNumThreads(args.cv_threads)
+    limit_blas_threads()  # as the runtime does (edge.native_tuning)
+    keep_freed_memory()
     inputs: list[Input] = []
     for preset in ("752x480", "1280x720"):
         inputs += rendered_inputs(args.scene, preset, args.frames)
