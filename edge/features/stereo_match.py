@@ -20,8 +20,10 @@ Per left keypoint (all steps vectorised over keypoints):
 Cost (one core, 752x480, ~1200 keypoints a side): candidate pairs come straight out of
 ``(row, octave)`` buckets, so the octave test costs nothing; the refinement gathers every window
 of every level in one indexing step on the pyramids' flat buffers (one contiguous row copy per
-window row) and the zero-mean SSD of all 11 shifts is 11 batched products: about 3.3 ms in all,
-from about 5.5 ms with a loop over levels and per-pixel gathers
+window row) and the zero-mean SSD of all 11 shifts comes from exact integer sums, the cross terms
+from one batched product: about 3.3 ms in all, from about 5.5 ms with a loop over levels and
+per-pixel gathers (1280x720, ~2,300 refined matches: about 8 ms with the runtime's allocator
+setting, :mod:`edge.native_tuning`)
 (``python -m bench.frontend_speed``).
 
 Where this departs from ORB-SLAM2, and why (measured on the rendered static_book and easy_dragon
