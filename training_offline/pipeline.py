@@ -90,6 +90,7 @@ class TrainerConfig:
                                                                         min_outliers_now=4))
     refine: RefineParams = field(default_factory=RefineParams)
     propagate: PropagateParams = field(default_factory=PropagateParams)
+    propagate_spacing_at_30hz: int = 45  # one vote source per 1.5 s of the anchors' span
     procedure: str = "superimpose"  # or "union"
     steps_per_object: int = 300
     steps_final: int = 700
@@ -264,6 +265,7 @@ def propagate_step(hv: Harvest, anchors: dict[int, BoolMap], ref_key: str, rec: 
                    name: str, work: Path, cfg: TrainerConfig, progress: Progress
                    ) -> tuple[dict[int, BoolMap], str]:
     params = {"propagate": dataclasses.asdict(cfg.propagate), "refine": ref_key,
+              "spacing_at_30hz": cfg.propagate_spacing_at_30hz,
               "code": code_key("training_offline.propagate", "training_offline.refine",
                                "training_offline.motion")}
     step = StepDir(work / "propagate", name, stable_key("propagate", params), params)
@@ -273,11 +275,13 @@ def propagate_step(hv: Harvest, anchors: dict[int, BoolMap], ref_key: str, rec: 
     out = step.start()
     n = len(hv)
     sources = 5
-    total = len(vote_sources(anchors, sources))
+    with _images(rec) as imgs:
+        spacing = frames_at(imgs.rate_hz, cfg.propagate_spacing_at_30hz)
+    total = len(vote_sources(anchors, sources, spacing))
     progress("propagate", name, 0, total)
     masks = propagate_vote_in(rec, anchors, n, cfg.propagate, sources,
                               jobs_for(cfg.jobs, total),
-                              lambda k: progress("propagate", name, k, total))
+                              lambda k: progress("propagate", name, k, total), spacing)
     with _images(rec) as imgs:
         picks = np.linspace(0, n - 1, min(n, 24)).round().astype(int)
         tiles = [masks_io.overlay(imgs[int(i)], masks.get(int(i)), [], f"{name} #{i}")

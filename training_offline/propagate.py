@@ -132,14 +132,17 @@ def grabcut_band(image: U8, warped: BoolMap, outer: BoolMap, iters: int) -> Bool
 
 
 def propagate(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
-              p: PropagateParams, on_step: Callable[[], None] | None = None
-              ) -> dict[int, BoolMap]:
-    """A mask for every frame position ``0..n-1`` that the anchors reach (see the module)."""
-    best: dict[int, tuple[int, BoolMap]] = {i: (0, m) for i, m in anchors.items()}
+              p: PropagateParams, on_step: Callable[[], None] | None = None,
+              reach: tuple[int, int] | None = None) -> dict[int, BoolMap]:
+    """A mask for every frame position ``0..n-1`` that the anchors reach (see the module);
+    ``reach = (lo, hi)`` carries them over frames ``lo..hi-1`` only."""
+    lo, hi = reach if reach is not None else (0, n)
+    best: dict[int, tuple[int, BoolMap]] = {i: (0, m) for i, m in anchors.items()
+                                            if lo <= i < hi}
     for direction in (1, -1):
         cur: BoolMap | None = None
         dist = 0
-        order = range(n) if direction == 1 else range(n - 1, -1, -1)
+        order = range(lo, hi) if direction == 1 else range(hi - 1, lo - 1, -1)
         prev_i = -1
         for i in order:
             if i in anchors:
@@ -155,62 +158,105 @@ def propagate(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
     return {i: m for i, (_, m) in sorted(best.items())}
 
 
-def vote_sources(anchors: dict[int, BoolMap], sources: int) -> list[int]:
-    """Up to ``sources`` anchor frames spread over time, each carried alone."""
+def vote_sources(anchors: dict[int, BoolMap], sources: int, spacing: int | None = None
+                 ) -> list[int]:
+    """Anchor frames spread over time, each carried alone: ``sources`` of them, or one per
+    ``spacing`` frames of the anchors' span when that is more (a long recording whose object
+    moves for a minute has anchors all along it)."""
     keys = sorted(anchors)
-    pick = [keys[round(float(t))] for t in np.linspace(0, len(keys) - 1,
-                                                       min(sources, len(keys)))]
+    count = min(sources, len(keys))
+    if spacing:
+        count = min(len(keys), max(count, (keys[-1] - keys[0]) // spacing + 1))
+    pick = [keys[round(float(t))] for t in np.linspace(0, len(keys) - 1, count)]
     return sorted(set(pick))
+
+
+def source_reach(srcs: list[int], n: int, k: int) -> list[tuple[int, int]]:
+    """Per source, the frames ``(lo, hi)`` it is carried over: those for which it is one of the
+    ``k`` sources nearest in time (every frame when there are at most ``k``). Each frame is then
+    voted on by its ``k`` nearest sources, a carry is as short as the anchors allow, and the
+    total work stays ``k`` carries per frame."""
+    s = np.asarray(srcs, np.int64)
+    if s.size <= k:
+        return [(0, n)] * int(s.size)
+    near = np.argsort(np.abs(np.arange(n)[:, None] - s[None, :]), axis=1, kind="stable")[:, :k]
+    out = []
+    for j in range(s.size):
+        rows = np.flatnonzero((near == j).any(axis=1))
+        out.append((int(rows.min()), int(rows.max()) + 1))
+    return out
+
+
+class _Votes:
+    """Pixel-wise vote counts per frame, filled one carried source at a time (a source's masks
+    can be dropped once counted: a long recording holds ``n`` count maps, not ``k n`` masks)."""
+
+    def __init__(self) -> None:
+        self.votes: dict[int, NDArray[np.uint8]] = {}
+        self.count: dict[int, int] = {}
+
+    def add(self, one: dict[int, BoolMap]) -> None:
+        for i, m in one.items():
+            v = self.votes.get(i)
+            if v is None:
+                v = self.votes[i] = np.zeros(m.shape, np.uint8)
+                self.count[i] = 0
+            v += m
+            self.count[i] += 1
+
+    def result(self, anchors: dict[int, BoolMap]) -> dict[int, BoolMap]:
+        out = {i: v.astype(np.int32) * 2 > self.count[i] for i, v in self.votes.items()}
+        out.update(anchors)
+        return {i: m for i, m in sorted(out.items()) if m.any()}
 
 
 def vote(anchors: dict[int, BoolMap], carried: list[dict[int, BoolMap]]) -> dict[int, BoolMap]:
     """Each frame's pixel-wise majority of the masks that reached it; anchor frames keep their
     refined mask."""
-    votes: dict[int, NDArray[np.int32]] = {}
-    count: dict[int, int] = {}
+    votes = _Votes()
     for one in carried:
-        for i, m in one.items():
-            if i not in votes:
-                votes[i] = np.zeros(m.shape, np.int32)
-                count[i] = 0
-            votes[i] += m
-            count[i] += 1
-    out = {i: votes[i] * 2 > count[i] for i in votes}
-    out.update(anchors)
-    return {i: m for i, m in sorted(out.items()) if m.any()}
+        votes.add(one)
+    return votes.result(anchors)
 
 
 def propagate_vote(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,
                    p: PropagateParams, sources: int = 5,
-                   on_step: Callable[[], None] | None = None) -> dict[int, BoolMap]:
-    """Carry each of up to ``sources`` anchors (spread over time) alone to every frame it
-    reaches, then give each frame the pixel-wise majority of the masks that reached it: the
-    drift of one long carry is outvoted by the others. Anchor frames keep their refined mask."""
+                   on_step: Callable[[], None] | None = None,
+                   spacing: int | None = None) -> dict[int, BoolMap]:
+    """Carry each source anchor (:func:`vote_sources`) alone over the frames it is one of the
+    ``sources`` nearest sources of (:func:`source_reach`), then give each frame the pixel-wise
+    majority of the masks that reached it: the drift of one long carry is outvoted by the
+    others. Anchor frames keep their refined mask."""
     if not anchors:
         return {}
-    carried = [propagate({a: anchors[a]}, images, n, p, on_step)
-               for a in vote_sources(anchors, sources)]
-    return vote(anchors, carried)
+    srcs = vote_sources(anchors, sources, spacing)
+    votes = _Votes()
+    for a, r in zip(srcs, source_reach(srcs, n, sources), strict=True):
+        votes.add(propagate({a: anchors[a]}, images, n, p, on_step, r))
+    return votes.result(anchors)
 
 
-def _propagate_task(item: tuple[int, BoolMap]) -> dict[int, BoolMap]:
+def _propagate_task(item: tuple[int, BoolMap, tuple[int, int]]) -> dict[int, BoolMap]:
     w = parallel.WORKER
-    a, mask = item
-    return propagate({a: mask}, w["images"].__getitem__, w["n"], w["params"])
+    a, mask, reach = item
+    return propagate({a: mask}, w["images"].__getitem__, w["n"], w["params"], reach=reach)
 
 
 def propagate_vote_in(recording: Path, anchors: dict[int, BoolMap], n: int, p: PropagateParams,
                       sources: int = 5, jobs: int = 1,
-                      on_source: Callable[[int], None] | None = None) -> dict[int, BoolMap]:
+                      on_source: Callable[[int], None] | None = None,
+                      spacing: int | None = None) -> dict[int, BoolMap]:
     """:func:`propagate_vote` on a recording's images, the sources carried ``jobs`` at a time
     in worker threads; ``on_source(k)`` after the k-th source."""
     if not anchors:
         return {}
-    items = [(a, anchors[a]) for a in vote_sources(anchors, sources)]
-    carried = []
+    srcs = vote_sources(anchors, sources, spacing)
+    items = [(a, anchors[a], r) for a, r in zip(srcs, source_reach(srcs, n, sources),
+                                                 strict=True)]
+    votes = _Votes()
     shared = {"n": n, "params": p}
     for k, one in enumerate(parallel.run_all(_propagate_task, items, recording, shared, jobs)):
-        carried.append(one)
+        votes.add(one)
         if on_source is not None:
             on_source(k + 1)
-    return vote(anchors, carried)
+    return votes.result(anchors)

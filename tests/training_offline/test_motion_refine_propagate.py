@@ -14,6 +14,8 @@ from training_offline.propagate import (
     propagate,
     propagate_vote,
     select_anchors,
+    source_reach,
+    vote_sources,
 )
 from training_offline.refine import (
     Event,
@@ -180,3 +182,21 @@ def test_frame_gaps_keep_their_time_span_at_any_rate() -> None:
     assert frames_at(20.0, 9) == 6  # the outlier motion check: 6 frames at 20 Hz
     assert frames_at(60.0, 4) == 8
     assert frames_at(1.0, 4) == 1
+
+
+def test_a_long_recording_votes_each_frame_with_its_nearest_sources_only() -> None:
+    # anchors along 900 frames: one source per 30 frames of their span, not 5 for all of it
+    anchors = {i: np.ones((2, 2), bool) for i in range(100, 1001, 2)}
+    srcs = vote_sources(anchors, 5, spacing=30)
+    assert len(srcs) == 31 and srcs[0] == 100 and srcs[-1] == 1000
+    assert vote_sources(anchors, 5) == [100, 324, 550, 776, 1000]  # no spacing: as before
+    short = {i: np.ones((2, 2), bool) for i in range(60, 90, 2)}
+    assert vote_sources(short, 5, spacing=30) == vote_sources(short, 5)
+    n, k = 1200, 5
+    reach = source_reach(srcs, n, k)
+    s = np.asarray(srcs)
+    for f in range(n):
+        covering = {j for j, (lo, hi) in enumerate(reach) if lo <= f < hi}
+        nearest = set(np.argsort(np.abs(f - s), kind="stable")[:k].tolist())
+        assert covering == nearest, f
+    assert source_reach([3, 9], 20, 5) == [(0, 20), (0, 20)]  # few sources: everywhere
