@@ -205,18 +205,12 @@ class _Votes:
             self.count[i] += 1
 
     def result(self, anchors: dict[int, BoolMap]) -> dict[int, BoolMap]:
-        out = {i: v.astype(np.int32) * 2 > self.count[i] for i, v in self.votes.items()}
+        """Each frame's pixel-wise majority of the masks that reached it; anchor frames keep
+        their refined mask."""
+        # a strict majority: 2 v > count, i.e. v > count // 2 for integers
+        out = {i: v > self.count[i] // 2 for i, v in self.votes.items()}
         out.update(anchors)
         return {i: m for i, m in sorted(out.items()) if m.any()}
-
-
-def vote(anchors: dict[int, BoolMap], carried: list[dict[int, BoolMap]]) -> dict[int, BoolMap]:
-    """Each frame's pixel-wise majority of the masks that reached it; anchor frames keep their
-    refined mask."""
-    votes = _Votes()
-    for one in carried:
-        votes.add(one)
-    return votes.result(anchors)
 
 
 def propagate_vote(anchors: dict[int, BoolMap], images: Callable[[int], U8], n: int,

@@ -68,6 +68,21 @@ def residuals_and_jacobian(
     return e, J, front
 
 
+def normal_equations_reference(T: F64, obs: PoseObservations, stereo: NDArray[np.bool_],
+                               delta2: F64 | None, cam: RectifiedCamera
+                               ) -> tuple[F64, F64, int]:
+    """``H = J^T W J``, ``g = J^T W e`` by the chain rule (Huber weights when ``delta2`` is
+    given) and the number of points in front of the camera."""
+    e, J, front = residuals_and_jacobian(T, obs, stereo, cam)
+    w = obs.inv_sigma2
+    if delta2 is not None:
+        c2 = (e * e).sum(axis=1) * w
+        w = np.where(c2 > delta2, w * np.sqrt(delta2 / np.maximum(c2, 1e-12)), w)
+    Jf = J.reshape(-1, 6)
+    Jw = Jf * np.repeat(w, 3)[:, None]
+    return Jw.T @ Jf, Jw.T @ e.reshape(-1), int(front.sum())
+
+
 def _subset(obs: PoseObservations, idx: NDArray[np.intp]) -> PoseObservations:
     return PoseObservations(obs.points_world[idx], obs.uv[idx], obs.u_right[idx],
                             obs.inv_sigma2[idx])
@@ -106,17 +121,10 @@ def optimize_pose_reference(
         st = stereo[idx]
         delta2 = th[idx]  # Huber delta^2 == threshold
         for _ in range(iterations):
-            e, J, front = residuals_and_jacobian(T, sub, st, cam)
-            if int(front.sum()) < MIN_EDGES:
+            H, g, n_front = normal_equations_reference(T, sub, st, delta2 if robust else None,
+                                                       cam)
+            if n_front < MIN_EDGES:
                 break
-            w = sub.inv_sigma2
-            if robust:
-                c2 = (e * e).sum(axis=1) * w
-                w = np.where(c2 > delta2, w * np.sqrt(delta2 / np.maximum(c2, 1e-12)), w)
-            Jf = J.reshape(-1, 6)
-            Jw = Jf * np.repeat(w, 3)[:, None]
-            H = Jw.T @ Jf
-            g = Jw.T @ e.reshape(-1)
             H[np.diag_indices(6)] *= 1.0 + 1e-6
             H[np.diag_indices(6)] += 1e-9
             try:

@@ -16,7 +16,7 @@ from edge.slam.optimizer import (
     _normal_equations,
     optimize_pose,
 )
-from tests.edge.slam.pose_reference import optimize_pose_reference, residuals_and_jacobian
+from tests.edge.slam.pose_reference import normal_equations_reference, optimize_pose_reference
 from tests.edge.slam.synthetic import CAMERA as CAM
 
 
@@ -53,18 +53,12 @@ def test_normal_equations_equal_the_chain_rule_ones(robust: bool, behind: int,
     T0, obs = _problem(7 + behind + near, behind=behind, near=near)
     stereo = np.isfinite(obs.u_right)
     th = np.where(stereo, CHI2_STEREO, CHI2_MONO)
-    e, J, front = residuals_and_jacobian(T0, obs, stereo, CAM)
-    w = obs.inv_sigma2
-    if robust:
-        c2 = (e * e).sum(axis=1) * w
-        w = np.where(c2 > th, w * np.sqrt(th / np.maximum(c2, 1e-12)), w)
-    Jf = J.reshape(-1, 6)
-    Jw = Jf * np.repeat(w, 3)[:, None]
-    H_ref, g_ref = Jw.T @ Jf, Jw.T @ e.reshape(-1)
+    H_ref, g_ref, n_front_ref = normal_equations_reference(T0, obs, stereo,
+                                                           th if robust else None, CAM)
     H, g, n_front = _normal_equations(
         T0, np.ascontiguousarray(obs.points_world.T), np.ascontiguousarray(obs.uv.T),
         obs.u_right, stereo, obs.inv_sigma2, th if robust else None, CAM)
-    assert n_front == int(front.sum())
+    assert n_front == n_front_ref
     np.testing.assert_allclose(H, H_ref, rtol=1e-12, atol=1e-9 * np.abs(H_ref).max())
     np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-9 * np.abs(g_ref).max())
 
