@@ -147,11 +147,10 @@ def unique_names(recordings: list[Path]) -> list[str]:
 
 # -- steps 1-4: one recording -> masks ---------------------------------------------------------
 def harvest_step(rec: Path, name: str, fp: str, work: Path, cfg: TrainerConfig,
-                 progress: Progress) -> tuple[Harvest, str]:
+                 progress: Progress, features: int) -> tuple[Harvest, str]:
+    """Step 1; ``features``: the labelling runs' keypoint budget (:func:`harvest_features`)."""
     runs = cfg.runs
     min_runs = cfg.min_runs or default_min_runs(runs)
-    with _images(rec) as imgs:
-        features = harvest_features(imgs.width, imgs.height, cfg.harvest_feature_scale)
     params = {"runs": runs, "min_runs": min_runs, "recording": fp, "features": features,
               "code": code_key("training_offline.harvest", "edge.record.outlier_log"),
               "slam": package_key("edge.slam", "edge.features")}
@@ -262,8 +261,9 @@ def refine_step(hv: Harvest, dynamic: NDArray[np.int64], moving: NDArray[np.bool
 
 
 def propagate_step(hv: Harvest, anchors: dict[int, BoolMap], ref_key: str, rec: Path,
-                   name: str, work: Path, cfg: TrainerConfig, progress: Progress
-                   ) -> tuple[dict[int, BoolMap], str]:
+                   name: str, work: Path, cfg: TrainerConfig, progress: Progress,
+                   spacing: int) -> tuple[dict[int, BoolMap], str]:
+    """Step 4; ``spacing``: frames per vote source over the anchors' span."""
     params = {"propagate": dataclasses.asdict(cfg.propagate), "refine": ref_key,
               "spacing_at_30hz": cfg.propagate_spacing_at_30hz,
               "code": code_key("training_offline.propagate", "training_offline.refine",
@@ -275,8 +275,6 @@ def propagate_step(hv: Harvest, anchors: dict[int, BoolMap], ref_key: str, rec: 
     out = step.start()
     n = len(hv)
     sources = 5
-    with _images(rec) as imgs:
-        spacing = frames_at(imgs.rate_hz, cfg.propagate_spacing_at_30hz)
     total = len(vote_sources(anchors, sources, spacing))
     progress("propagate", name, 0, total)
     masks = propagate_vote_in(rec, anchors, n, cfg.propagate, sources,
@@ -299,11 +297,13 @@ def masks_for_recording(rec: Path, name: str, work: Path, cfg: TrainerConfig,
     fp = recording_fingerprint(rec)
     with _images(rec) as imgs:
         n = len(imgs)
+        features = harvest_features(imgs.width, imgs.height, cfg.harvest_feature_scale)
+        spacing = frames_at(imgs.rate_hz, cfg.propagate_spacing_at_30hz)
     if n < MIN_FRAMES:
         raise TrainerError(f"{rec}: {n} frames; the trainer needs at least {MIN_FRAMES} (the "
                            "object still, then moving)")
     try:
-        hv, k1 = harvest_step(rec, name, fp, work, cfg, progress)
+        hv, k1 = harvest_step(rec, name, fp, work, cfg, progress, features)
     except HarvestError as e:
         raise TrainerError(str(e)) from None
     dynamic, moving, k2 = windows_step(hv, k1, rec, name, work, cfg, progress)
@@ -322,7 +322,7 @@ def masks_for_recording(rec: Path, name: str, work: Path, cfg: TrainerConfig,
             f"{rec}: {len(events)} dynamic window group(s) found, but the motion check found "
             "no moving object in any of them (see "
             f"{work / 'windows' / name / 'S_over_time.png'})")
-    masks, k4 = propagate_step(hv, anchors, k3, rec, name, work, cfg, progress)
+    masks, k4 = propagate_step(hv, anchors, k3, rec, name, work, cfg, progress, spacing)
     summary = {"frames": n, "tracked": int(hv.tracked().sum()),
                "windows_fired": len(dynamic), "events": len(events),
                "anchor_frames": sorted(anchors), "masked_frames": len(masks)}
