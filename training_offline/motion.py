@@ -16,7 +16,9 @@ whose monocular run drifted 166 mm). So the static world's motion is fitted to t
 themselves: corners spread evenly over the image (one per ``spacing`` px,
 :func:`cv2.goodFeaturesToTrack`), tracked by Lucas–Kanade, a fundamental matrix and a homography
 by RANSAC — a compact object holds a few of those corners, the background the rest. The SLAM's
-poses are the fallback when too few corners track.
+poses are the fallback when too few corners track. This model labels the harvested points (the
+windows step); the refine step's dense check over short gaps keeps the SLAM's poses (see
+``refine.py``).
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from training_offline import parallel
 from training_offline.harvest import Harvest
-from training_offline.motion import dense_motion, static_world
+from training_offline.motion import PairGeometry, choose_model, dense_motion
 
 U8 = NDArray[np.uint8]
 BoolMap = NDArray[np.bool_]
@@ -180,7 +180,12 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
             continue
         a, b = images(i), images(j)
         xy, inl = h.points(i)
-        geom = static_world(h.K, h.T_world_cam[i], h.T_world_cam[j], a, b, xy[inl])
+        # the SLAM's poses, not the image-fitted model of the windows' point check: over these
+        # short gaps a fitted F let a car moving along its epipolar lines pass (raw EuRoC twin
+        # of easy_car: propagated IoU 0.19 against 0.78); the moving outliers that pick the
+        # blob (``seeds``) were found with the fitted model
+        geom = choose_model(PairGeometry.from_poses(h.K, h.T_world_cam[i], h.T_world_cam[j]),
+                            a, b, xy[inl])
         res, ok = dense_motion(geom, np.ascontiguousarray(a[cy0:cy1, cx0:cx1]),
                                np.ascontiguousarray(b[cy0:cy1, cx0:cx1]),
                                texture_quantile=p.texture_quantile, offset=(cx0, cy0))
