@@ -101,9 +101,9 @@ def plot_curve(values: NDArray[np.float64], threshold: float, title: str,
     # frame numbers under the axis: about 8 round ticks
     raw = max(1.0, (n - 1) / 8)
     step = next(m * 10 ** e for e in range(7) for m in (1, 2, 5) if m * 10 ** e >= raw)
-    for i in range(0, n, step):
-        x = xpos(i)
+    for k in range(0, n, step):
+        x = xpos(k)
         cv2.line(img, (x, bottom), (x, bottom + 4), (0, 0, 0), 1)
-        cv2.putText(img, str(i), (x - 8, bottom + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1)
+        cv2.putText(img, str(k), (x - 8, bottom + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1)
     cv2.putText(img, "frame", (right - 40, h - 2), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
     return img
