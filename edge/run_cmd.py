@@ -24,6 +24,7 @@ from tqdm import tqdm
 from edge.calib.rectify import Rectifier
 from edge.cli_util import run_with_error_boundary, setup_logging
 from edge.errors import InputError
+from edge.features.frontend_pool import auto_frontend_processes
 from edge.features.orb import OrbConfig
 from edge.ground_truth import GroundTruthTally
 from edge.mask.model import OnnxMask
@@ -82,11 +83,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run local mapping inline after each keyframe instead of in its own "
                         "thread: slower, but the same input always gives the same poses "
                         "(for comparisons and debugging)")
+    p.add_argument("--frontend-processes", default="auto", metavar="N|auto",
+                   type=_frontend_processes,
+                   help="worker processes extracting and matching the features of whole "
+                        "frames while this one tracks (0: threads of this process; same "
+                        "results either way; default: auto, "
+                        f"{auto_frontend_processes()} on this machine)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     add_camera_arguments(p)
     add_record_arguments(p)
     add_publish_arguments(p)
     return p
+
+
+def _frontend_processes(text: str) -> int:
+    if text == "auto":
+        return auto_frontend_processes()
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'auto', got {text!r}") from None
+    if not 0 <= n <= 64:
+        raise argparse.ArgumentTypeError(f"must be 0..64, got {n}")
+    return n
 
 
 def frames_of(source: StereoSource, loop: bool) -> Iterator[StereoFrame]:
@@ -151,9 +170,16 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
     ]
     if mask is not None:
         lines.append(f"  mask       {mask.label}")
-    lines.append("  time per stage (check..match run one frame ahead of tracking, in a worker "
-                 "thread; read = its wait for the reader thread on a replay; the mask in its "
-                 "own thread alongside extract, which includes mask_wait):")
+    procs = s.get("frontend_processes", 0)
+    if procs:
+        lines.append(f"  time per stage (check, rectify and mask run up to {procs + 1} frames "
+                     f"ahead of tracking, in a worker thread; read = its wait for the reader "
+                     f"thread on a replay; extract and match in {procs} front-end processes, "
+                     f"their own times; front_wait = tracking's wait for them):")
+    else:
+        lines.append("  time per stage (check..match run one frame ahead of tracking, in a "
+                     "worker thread; read = its wait for the reader thread on a replay; the "
+                     "mask in its own thread alongside extract, which includes mask_wait):")
     for name, mean in s["stage_ms"].items():
         median = s["stage_ms_median"][name]
         lines.append(f"    {name:<9} {mean:8.2f} ms/frame (median {median:.2f})")
@@ -262,7 +288,8 @@ def run(args: argparse.Namespace) -> int:
                                threaded_mapping=not args.sync_mapping,
                                n_features=args.features,
                                fps=float(getattr(source, "rate_hz", None) or 20.0),
-                               model_id=masks.model_id)
+                               model_id=masks.model_id,
+                               frontend_processes=args.frontend_processes)
         overlay = None
         if args.overlay is not None:
             overlay = OverlayWriter(args.overlay, args.overlay_every, masks.model_id,

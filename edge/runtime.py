@@ -5,7 +5,10 @@ see :mod:`edge.image_check`) -> rectify -> mask (left image, in its own thread) 
 extraction of left/right (two more threads); once the left image's FAST candidates and the mask
 both exist, candidates on dynamic pixels are dropped (before the per-level quotas and
 descriptors) -> stereo match -> track (pose, inlier/outlier labels; maybe a keyframe, which the
-local-mapping thread takes over) -> publish -> outlier log. Each step is timed; ``summary``
+local-mapping thread takes over) -> publish -> outlier log. With front-end processes
+(``RuntimeConfig.frontend_processes``, the CLI's default) the mask is computed first and the
+ORB extraction and stereo matching of whole frames run in those processes, several frames at
+once, while this process tracks (:mod:`edge.features.frontend_pool`). Each step is timed; ``summary``
 gives the milliseconds per stage. The runtime owns the SLAM (map, tracker, mapping thread)
 and the feature front end; sources, mask providers, publishers and writers come from outside.
 """
@@ -25,6 +28,7 @@ from numpy.typing import NDArray
 
 from edge.calib.rectify import Rectifier
 from edge.features.frontend import StereoFrontend
+from edge.features.frontend_pool import FrontendPool, PoolResult
 from edge.features.orb import OrbConfig
 from edge.features.types import Keypoints
 from edge.image_check import BLIND_KINDS, BlindKind, ImageCheck
@@ -77,6 +81,10 @@ class RuntimeConfig:
     #: Keep freed memory in the process (glibc malloc thresholds, process-wide): no page
     #: faults for every frame's temporaries (:mod:`edge.native_tuning`).
     keep_freed_memory: bool = True
+    #: Worker processes for the feature front end (ORB, stereo matching) of whole frames
+    #: (:mod:`edge.features.frontend_pool`); 0: threads of this process. Same results either
+    #: way; processes let tracking and extraction use more than one core's worth of Python.
+    frontend_processes: int = 0
 
 
 @dataclass(frozen=True)
@@ -117,10 +125,12 @@ class _Front:
     t_ns: int
     shape: tuple[int, int]
     mask: BoolMask | None
-    frame: Frame
+    #: None while a front-end process still works on it (``pending``).
+    frame: Frame | None
     ms: dict[str, float]
     left: GrayImage | None = None
     blind: BlindKind | None = None
+    pending: Future[PoolResult] | None = None
 
 
 #: Runs of information-free frames kept for the summary (all are counted).
@@ -189,12 +199,17 @@ class EdgeRuntime:
         self.overlay = overlay
         # The mask runs in its own thread, alongside ORB extraction (ONNX Runtime, cv2 and the
         # L-K flow release the GIL); "none" needs no thread.
-        self._mask_pool = (None if isinstance(mask_provider, NullMask)
-                           else ThreadPoolExecutor(1, thread_name_prefix="mask"))
+        # With front-end processes the mask is computed before a frame is handed to one.
+        self._has_mask = not isinstance(mask_provider, NullMask)
+        self._mask_pool = (ThreadPoolExecutor(1, thread_name_prefix="mask")
+                           if self._has_mask and config.frontend_processes == 0 else None)
         self.image_check = ImageCheck(stereo=not config.mono)
+        orb = OrbConfig(n_features=config.n_features)
         self.frontend = StereoFrontend(
-            self.camera, OrbConfig(n_features=config.n_features), parallel=not config.mono
+            self.camera, orb, parallel=not config.mono and config.frontend_processes == 0
         )
+        self.pool = (FrontendPool(self.camera, config.frontend_processes, orb)
+                     if config.frontend_processes > 0 else None)
         self.map = Map()
         self.mapping = LocalMapping(
             self.map,
@@ -217,20 +232,22 @@ class EdgeRuntime:
     # -- the steps ----------------------------------------------------------------------------
     def process(self, frame: StereoFrame) -> FrameResult:
         """Run one frame through every step; never raises for a frame that cannot be tracked."""
-        return self._back(self._front(frame))
+        return self._back(self._finish(self._front(frame)))
 
     def process_stream(
         self, frames: Iterable[StereoFrame], read_ahead: int = READ_AHEAD
     ) -> Iterator[FrameResult]:
-        """Results of ``frames`` in order, with the front end one frame ahead.
+        """Results of ``frames`` in order, with the front end ahead of tracking.
 
         Rectifying, masking, ORB extraction and stereo matching of frame ``k + 1`` run in a
         worker thread while frame ``k`` is tracked (OpenCV releases the GIL), so on two cores
-        the two halves overlap. With ``read_ahead`` > 0 (recordings), reading (decoding) runs in
-        a third thread, up to ``read_ahead`` frames ahead
-        (:func:`edge.sources.prefetch.prefetched`), and the ``read`` stage is the time the front
-        end waited for a frame; 0 (live cameras: no stale frames queued) reads in the front
-        end's thread. Results are exactly those of :meth:`process`.
+        the two halves overlap. With front-end processes (``RuntimeConfig.frontend_processes``
+        = n) that thread checks, rectifies and masks up to ``n + 1`` frames ahead and hands
+        their extraction and matching to the processes, which work on them in parallel. With
+        ``read_ahead`` > 0 (recordings), reading (decoding) runs in a third thread, up to
+        ``read_ahead`` frames ahead (:func:`edge.sources.prefetch.prefetched`), and the ``read``
+        stage is the time the front end waited for a frame; 0 (live cameras: no stale frames
+        queued) reads in the front end's thread. Results are exactly those of :meth:`process`.
         """
         reader = prefetched(frames, read_ahead, name="read") if read_ahead > 0 else None
         it: Iterator[StereoFrame] = reader if reader is not None else iter(frames)
@@ -240,22 +257,21 @@ class EdgeRuntime:
             frame = next(it, None)
             if frame is None:
                 return None
+            read_ms = (time.perf_counter() - t0) * 1e3
             front = self._front(frame)
-            # the mask ran in its own thread; its wait is inside "extract"
-            own = sum(v for k, v in front.ms.items() if k not in ("mask", "mask_wait"))
-            read_ms = (time.perf_counter() - t0) * 1e3 - own
             front.ms = {"read": read_ms, **front.ms}
             return front
 
+        depth = 1 if self.pool is None else self.pool.workers + 1
         try:
-            with ThreadPoolExecutor(1, thread_name_prefix="frontend") as pool:
-                fut = pool.submit(read_and_front)
+            with ThreadPoolExecutor(1, thread_name_prefix="frontend") as prep:
+                ahead = deque(prep.submit(read_and_front) for _ in range(depth))
                 while True:
-                    front = fut.result()
+                    front = ahead.popleft().result()
                     if front is None:
                         return
-                    fut = pool.submit(read_and_front)
-                    yield self._back(front)
+                    ahead.append(prep.submit(read_and_front))
+                    yield self._back(self._finish(front))
         finally:
             if reader is not None:
                 reader.close()  # the worker is done with it: stop the reader thread
@@ -266,7 +282,9 @@ class EdgeRuntime:
         A frame whose image carries no information (:mod:`edge.image_check`) stops after the
         check: no rectification, no mask, no keypoints. Stages timed: ``check``; ``mask`` is the
         provider's own time in its thread, ``mask_wait`` how long extraction then waited for it
-        (the wall time the mask costs the front end), ``extract`` includes that wait.
+        (the wall time the mask costs the front end), ``extract`` includes that wait. With
+        front-end processes the mask is computed here first and the frame is handed to a
+        process: its features are collected by :meth:`_finish`.
         """
         ms: dict[str, float] = {}
         t = time.perf_counter()
@@ -278,7 +296,13 @@ class EdgeRuntime:
                           blind=blind)
         rect = self.rectifier.rectify(frame)
         t = self._lap(ms, "rectify", t)
+        left = rect.left if self.overlay is not None else None
         mask: BoolMask | None = None
+        if self.pool is not None:
+            mask, ms["mask"] = self._timed_mask(rect) if self._has_mask else (None, 0.0)
+            pending = self.pool.submit(rect.left, None if self.config.mono else rect.right, mask)
+            return _Front(frame.index, frame.t_ns, rect.left.shape[:2], mask, None, ms, left,
+                          pending=pending)
         fut: Future[tuple[BoolMask | None, float]] | None = None
         if self._mask_pool is not None:
             fut = self._mask_pool.submit(self._timed_mask, rect)
@@ -305,8 +329,27 @@ class EdgeRuntime:
             ms["match"] = fr.timings.match_ms
         if fut is not None and "mask" not in ms:  # no candidates: the extractor never asked
             wait_for_mask()
-        left = rect.left if self.overlay is not None else None
         return _Front(frame.index, frame.t_ns, rect.left.shape[:2], mask, slam_frame, ms, left)
+
+    def _finish(self, front: _Front) -> _Front:
+        """The front end's SLAM frame, waiting for its process when it went to one: stages
+        ``extract`` and ``match`` are the process's own times, ``front_wait`` how long this
+        thread then waited for them."""
+        if front.pending is None:
+            return front
+        assert self.pool is not None
+        t0 = time.perf_counter()
+        res = self.pool.result(front.pending)
+        front.ms["front_wait"] = (time.perf_counter() - t0) * 1e3
+        front.ms["extract"] = res.extract_ms
+        if res.stereo is not None:
+            front.frame = Frame.from_stereo(front.index, front.t_ns, res.stereo, self.camera)
+            front.ms["match"] = res.match_ms
+        else:
+            assert res.mono is not None
+            front.frame = Frame.from_mono(front.index, front.t_ns, res.mono, self.camera)
+        front.pending = None
+        return front
 
     def _timed_mask(self, rect: StereoFrame) -> tuple[BoolMask | None, float]:
         t0 = time.perf_counter()
@@ -319,6 +362,7 @@ class EdgeRuntime:
             raise RuntimeError("local mapping thread failed") from self.mapping.error
         ms = front.ms
         slam_frame, mask = front.frame, front.mask
+        assert slam_frame is not None, "_back needs a finished front end (_finish)"
         t = time.perf_counter()
         res = self.tracker.track(slam_frame, blind=front.blind)
         if front.blind is not None:
@@ -420,6 +464,8 @@ class EdgeRuntime:
         self._held = []
         self.mapping.stop()
         self.frontend.close()
+        if self.pool is not None:
+            self.pool.close()
         if self._mask_pool is not None:
             self._mask_pool.shutdown(wait=True)
             self._mask_pool = None
@@ -436,6 +482,7 @@ class EdgeRuntime:
             "keyframes": n_kf,
             "map_points": n_pts,
             "map_id": self.map.map_id,
+            "frontend_processes": self.config.frontend_processes,
             "stage_ms": {k: v / max(st.stage_n[k], 1) for k, v in st.stage_sum_ms.items()},
             "stage_ms_median": {k: float(np.median(v)) for k, v in st.stage_recent_ms.items()},
             "state_changes": list(self.tracker.state_changes),

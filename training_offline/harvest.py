@@ -131,9 +131,11 @@ def harvest_features(width: int, height: int, scale: float) -> int:
 
 def slam_command(recording: Path, log_path: Path, features: int | None = None) -> list[str]:
     """The runtime's command line for one labelling run (``features``: its keypoint budget,
-    None for the runtime's default)."""
+    None for the runtime's default). The runs already fill the cores side by side, so each
+    keeps its front end in its own threads (no front-end processes)."""
     cmd = [sys.executable, "-m", "edge.cli", "--replay", str(recording), "--mono",
-           "--mask", "none", "--outlier-log", str(log_path), "--no-publish"]
+           "--mask", "none", "--outlier-log", str(log_path), "--no-publish",
+           "--frontend-processes", "0"]
     return cmd if features is None else [*cmd, "--features", str(features)]
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from edge.calib.rectify import Rectifier
+from edge.features.frontend_pool import auto_frontend_processes
 from edge.features.orb import OrbExtractor
 from edge.mask import select
 from edge.mask.gt import GroundTruthMask
@@ -55,7 +56,10 @@ def test_the_default_runs_the_shipped_model_and_reports_its_id(
                  "--overlay-every", "3"]) == 0
     out = capsys.readouterr().out
     assert f"mask       model {model_id} (" in out
-    assert "timed probe" in out and "mask_wait" in out and "mask stages: resize" in out
+    assert "timed probe" in out and "mask stages: resize" in out
+    # the wall time the mask costs: extraction's wait for it (threads) or tracking's wait for
+    # the front-end processes, which get the frame once its mask exists (the default here)
+    assert ("front_wait" if auto_frontend_processes() else "mask_wait") in out
     pngs = sorted(p.name for p in overlays.iterdir())
     assert [p.split("_")[0] for p in pngs] == ["000000", "000003", "000006"]
     img = cv2.imread(str(overlays / pngs[1]))

@@ -115,3 +115,37 @@ def test_pipelined_stream_gives_exactly_the_results_of_process(
         np.testing.assert_array_equal(r1.T_world_cam, r2.T_world_cam)
         assert r1.n_inliers == r2.n_inliers
     assert "read" in two[0].timings_ms
+
+
+@pytest.mark.parametrize(("mono", "mask"), [(False, "gt"), (True, "none")])
+def test_frontend_processes_give_exactly_the_results_of_the_in_process_front_end(
+    recording: Path, mono: bool, mask: str
+) -> None:
+    """Two worker processes extract and match whole frames (with the mask's keypoints dropped
+    there); every pose, inlier count and keypoint is the one the threads give."""
+    def runtime(procs: int) -> EdgeRuntime:
+        src = open_replay(recording)
+        return EdgeRuntime(Rectifier(src.calibration, src.rectification),
+                           GroundTruthMask(recording) if mask == "gt" else NullMask(),
+                           RuntimeConfig(mono=mono, threaded_mapping=False,
+                                         frontend_processes=procs))
+
+    a, b = runtime(0), runtime(2)
+    try:
+        one = [a.process(f) for f in open_replay(recording)]
+        two = list(b.process_stream(open_replay(recording)))
+        s = b.summary()
+    finally:
+        a.close()
+        b.close()
+    assert [r.t_ns for r in one] == [r.t_ns for r in two]
+    tracked = sum(r.T_world_cam is not None for r in two) + sum(len(r.recovered) for r in two)
+    assert tracked >= len(two) - 2  # mono: the frames before its map exist are recovered
+    for r1, r2 in zip(one, two, strict=True):
+        assert r1.state == r2.state and r1.n_keypoints == r2.n_keypoints
+        assert r1.n_inliers == r2.n_inliers
+        if r1.T_world_cam is not None or r2.T_world_cam is not None:
+            np.testing.assert_array_equal(r1.T_world_cam, r2.T_world_cam)
+        assert len(r1.recovered) == len(r2.recovered)
+    assert s["frontend_processes"] == 2 and "front_wait" in s["stage_ms"]
+    assert s["stage_ms"]["extract"] > 0
