@@ -8,13 +8,15 @@ descriptors) -> stereo match -> track (pose, inlier/outlier labels; maybe a keyf
 local-mapping thread takes over) -> publish -> outlier log. With front-end processes
 (``RuntimeConfig.frontend_processes``, the CLI's default) the mask is computed first and the
 ORB extraction and stereo matching of whole frames run in those processes, several frames at
-once, while this process tracks (:mod:`edge.features.frontend_pool`). Each step is timed; ``summary``
-gives the milliseconds per stage. The runtime owns the SLAM (map, tracker, mapping thread)
-and the feature front end; sources, mask providers, publishers and writers come from outside.
+once, while this process tracks (:mod:`edge.features.frontend_pool`). Each step is timed;
+``summary`` gives the milliseconds per stage. The runtime owns the SLAM (map, tracker, mapping
+thread) and the feature front end; sources, mask providers, publishers and writers come from
+outside.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from collections import defaultdict, deque
@@ -28,7 +30,7 @@ from numpy.typing import NDArray
 
 from edge.calib.rectify import Rectifier
 from edge.features.frontend import StereoFrontend
-from edge.features.frontend_pool import FrontendPool, PoolResult
+from edge.features.frontend_pool import FrontendPool, PoolTicket
 from edge.features.orb import OrbConfig
 from edge.features.types import Keypoints
 from edge.image_check import BLIND_KINDS, BlindKind, ImageCheck
@@ -130,7 +132,7 @@ class _Front:
     ms: dict[str, float]
     left: GrayImage | None = None
     blind: BlindKind | None = None
-    pending: Future[PoolResult] | None = None
+    pending: PoolTicket | None = None
 
 
 #: Runs of information-free frames kept for the summary (all are counted).
@@ -263,9 +265,10 @@ class EdgeRuntime:
             return front
 
         depth = 1 if self.pool is None else self.pool.workers + 1
+        ahead: deque[Future[_Front | None]] = deque()
         try:
             with ThreadPoolExecutor(1, thread_name_prefix="frontend") as prep:
-                ahead = deque(prep.submit(read_and_front) for _ in range(depth))
+                ahead.extend(prep.submit(read_and_front) for _ in range(depth))
                 while True:
                     front = ahead.popleft().result()
                     if front is None:
@@ -275,6 +278,16 @@ class EdgeRuntime:
         finally:
             if reader is not None:
                 reader.close()  # the worker is done with it: stop the reader thread
+            self._drop_pending(ahead)
+
+    def _drop_pending(self, ahead: deque[Future[_Front | None]]) -> None:
+        """Frames read ahead and not tracked (the consumer stopped early): free their slots
+        in the front-end processes."""
+        for fut in ahead:
+            with contextlib.suppress(Exception):
+                front = fut.result()
+                if front is not None and front.pending is not None and self.pool is not None:
+                    self.pool.discard(front.pending)
 
     def _front(self, frame: StereoFrame) -> _Front:
         """check -> rectify -> (mask | extract) -> drop dynamic candidates -> stereo match.

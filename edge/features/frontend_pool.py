@@ -7,10 +7,11 @@ cores there are. The pool sidesteps that: each worker process owns a :class:`Ste
 images in that process, one after the other) and takes whole frames, so frames ``k + 1``,
 ``k + 2`` ... are extracted in parallel while the caller tracks frame ``k``.
 
-Per frame the caller sends the rectified images and the dynamic-pixel mask (computed before the
-frame is sent, so the candidates on dynamic pixels are dropped before the per-level quotas
-exactly as in :meth:`StereoFrontend.process`) and gets back the keypoints: the results equal
-the in-process front end's bit for bit. Frames are submitted in order and their results are
+Per frame the caller copies the rectified images and the dynamic-pixel mask into a slot of a
+shared memory file (:class:`SharedFrames`) and gets back the keypoints. The mask is computed
+before the frame is sent, so the candidates on dynamic pixels are dropped before the per-level
+quotas exactly as in :meth:`StereoFrontend.process`: the results equal the in-process front
+end's bit for bit. Frames are submitted in order and their results are
 taken in order; the pool does not reorder.
 
 Workers are started with ``spawn`` (safe next to the caller's threads), ignore SIGINT and
@@ -21,13 +22,18 @@ process group) and run numpy's BLAS in their own thread. A worker that dies is o
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
+import queue
 import signal
+import tempfile
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+
+import numpy as np
 
 from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbConfig
@@ -37,6 +43,9 @@ from edge.types import BoolMask, GrayImage, RectifiedCamera
 
 #: Seconds to wait for the workers to start (imports of numpy and OpenCV in a fresh interpreter).
 START_TIMEOUT_S = 60.0
+#: Seconds :meth:`FrontendPool.submit` waits for a free frame slot (a frame takes milliseconds:
+#: this only ends a caller that never collects its results).
+SLOT_TIMEOUT_S = 30.0
 
 
 def auto_frontend_processes() -> int:
@@ -70,31 +79,71 @@ class PoolResult:
     match_ms: float
 
 
+# -- the frames between the processes ---------------------------------------------------------
+class SharedFrames:
+    """``slots`` frames (left, right, mask as uint8 ``(h, w)`` each) in one memory-mapped file.
+
+    The caller copies a frame into a free slot and sends only the slot's number; the workers map
+    the same file and read the images where they lie (pickling two 1280x720 images through
+    the pool's pipe cost about 5 ms of the caller's CPU per frame, the copy costs 0.3). The file
+    lives in ``/dev/shm`` (memory) where there is one; :meth:`unlink` removes its name once
+    every process has mapped it, so nothing is left behind even when the caller is killed.
+    """
+
+    def __init__(self, slots: int, height: int, width: int, path: str | None = None) -> None:
+        self.slots, self.height, self.width = slots, height, width
+        if path is None:
+            folder = "/dev/shm" if os.path.isdir("/dev/shm") else tempfile.gettempdir()
+            fd, path = tempfile.mkstemp(prefix="edge-frames-", dir=folder)
+            try:
+                os.ftruncate(fd, slots * 3 * height * width)
+            finally:
+                os.close(fd)
+            self.owner = True
+        else:
+            self.owner = False
+        self.path: str | None = path
+        self.array = np.memmap(path, np.uint8, "r+", shape=(slots, 3, height, width))
+
+    def unlink(self) -> None:
+        """Remove the file's name (the mapping stays valid); idempotent."""
+        if self.owner and self.path is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.path)
+            self.path = None
+
+
 # -- the worker side ---------------------------------------------------------------------------
 class _Worker:
     """What a worker process holds between frames (set by its initializer)."""
 
     frontend: StereoFrontend | None = None
+    frames: SharedFrames | None = None
 
 
-def _start_worker(camera: RectifiedCamera, orb: OrbConfig, stereo: StereoMatchConfig) -> None:
+def _start_worker(camera: RectifiedCamera, orb: OrbConfig, stereo: StereoMatchConfig,
+                  frames: tuple[str, int]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     from edge.native_tuning import keep_freed_memory, limit_blas_threads
 
     limit_blas_threads(1)
     keep_freed_memory()
+    _Worker.frames = SharedFrames(frames[1], camera.height, camera.width, frames[0])
     _Worker.frontend = StereoFrontend(camera, orb, stereo, parallel=False)
 
 
-def _ready() -> bool:
-    return _Worker.frontend is not None
+def _ready() -> int:
+    time.sleep(0.02)  # long enough for the other workers to take the other calls
+    return os.getpid()
 
 
-def _extract(left: GrayImage, right: GrayImage | None, exclude: BoolMask | None) -> PoolResult:
-    frontend = _Worker.frontend
-    assert frontend is not None, "front-end worker used before it was started"
-    if right is None:
+def _extract(slot: int, mono: bool, masked: bool) -> PoolResult:
+    frontend, frames = _Worker.frontend, _Worker.frames
+    assert frontend is not None and frames is not None, "front-end worker not started"
+    left, right, mask = frames.array[slot]
+    exclude = mask.view(np.bool_) if masked else None
+    if mono:
         t0 = time.perf_counter()
         kps, _ = frontend.process_mono(left, exclude)
         return PoolResult(None, kps, (time.perf_counter() - t0) * 1e3, 0.0)
@@ -103,11 +152,22 @@ def _extract(left: GrayImage, right: GrayImage | None, exclude: BoolMask | None)
 
 
 # -- the caller side ---------------------------------------------------------------------------
+@dataclass
+class PoolTicket:
+    """A submitted frame: its result comes from :meth:`FrontendPool.result`."""
+
+    future: Future[PoolResult]
+    slot: int
+
+
 class FrontendPool:
-    """``workers`` front-end processes; :meth:`submit` a frame, ``.result()`` its features.
+    """``workers`` front-end processes; :meth:`submit` a frame, :meth:`result` its features.
 
     The workers are started (and waited for) in the constructor, so the first frame does not
-    pay for their imports. Call :meth:`close` (or use ``with``) to stop them.
+    pay for their imports. Up to ``slots`` frames (default ``2 * workers + 2``) may be
+    submitted and not yet collected; :meth:`submit` waits for a slot beyond that. Every ticket
+    must be collected (:meth:`result`) or dropped (:meth:`discard`). Call :meth:`close` (or use
+    ``with``) to stop the workers.
     """
 
     def __init__(
@@ -116,50 +176,98 @@ class FrontendPool:
         workers: int,
         orb: OrbConfig | None = None,
         stereo: StereoMatchConfig | None = None,
+        slots: int | None = None,
     ) -> None:
         if workers < 1:
             raise ValueError(f"a front-end pool needs at least 1 worker, got {workers}")
         self.workers = workers
+        self.camera = camera
+        n_slots = slots if slots is not None else 2 * workers + 2
+        self._frames = SharedFrames(n_slots, camera.height, camera.width)
+        assert self._frames.path is not None
+        self._free: queue.Queue[int] = queue.Queue()
+        for i in range(n_slots):
+            self._free.put(i)
         self._pool: ProcessPoolExecutor | None = ProcessPoolExecutor(
             workers, mp_context=mp.get_context("spawn"), initializer=_start_worker,
-            initargs=(camera, orb or OrbConfig(), stereo or StereoMatchConfig()),
+            initargs=(camera, orb or OrbConfig(), stereo or StereoMatchConfig(),
+                      (self._frames.path, n_slots)),
         )
         try:
-            # one call per worker (each blocks on the others' start-up only by chance; enough
-            # calls that every process has been spawned and has imported its modules)
-            warm = [self._pool.submit(_ready) for _ in range(workers)]
-            for f in warm:
-                f.result(timeout=START_TIMEOUT_S)
+            self._wait_for_workers()
         except BaseException as exc:
             self.close()
             raise FrontendPoolError(f"front-end worker processes did not start: {exc}") from exc
+        finally:
+            self._frames.unlink()
+
+    def _wait_for_workers(self) -> None:
+        """Until every worker has answered once (its initializer ran: the frames are mapped)."""
+        assert self._pool is not None
+        seen: set[int] = set()
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while len(seen) < self.workers:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError(f"{len(seen)} of {self.workers} started in "
+                                   f"{START_TIMEOUT_S:.0f} s")
+            calls = [self._pool.submit(_ready) for _ in range(self.workers)]
+            seen.update(f.result(timeout=left) for f in calls)
 
     def submit(
         self, left: GrayImage, right: GrayImage | None, exclude: BoolMask | None = None
-    ) -> Future[PoolResult]:
+    ) -> PoolTicket:
         """Queue one rectified frame (``right`` None: monocular); ``exclude`` marks the left
-        image's dynamic pixels (True = drop keypoints there)."""
+        image's dynamic pixels (True = drop keypoints there). The images are copied: the
+        caller may reuse its arrays at once."""
         if self._pool is None:
             raise FrontendPoolError("the front-end pool is closed")
+        shape = (self.camera.height, self.camera.width)
+        for name, img in (("left", left), ("right", right), ("mask", exclude)):
+            if img is not None and img.shape != shape:
+                raise ValueError(f"{name} image is {img.shape}, the pool's camera {shape}")
         try:
-            return self._pool.submit(_extract, left, right, exclude)
+            slot = self._free.get(timeout=SLOT_TIMEOUT_S)
+        except queue.Empty:
+            raise FrontendPoolError(
+                f"no free frame slot in {SLOT_TIMEOUT_S:.0f} s: all {self._frames.slots} hold "
+                "frames whose results were never collected") from None
+        dst = self._frames.array[slot]
+        dst[0] = left
+        if right is not None:
+            dst[1] = right
+        if exclude is not None:
+            dst[2] = exclude
+        try:
+            fut = self._pool.submit(_extract, slot, right is None, exclude is not None)
         except BrokenProcessPool as exc:
+            self._free.put(slot)
             raise FrontendPoolError("a front-end worker process died") from exc
+        return PoolTicket(fut, slot)
 
-    @staticmethod
-    def result(fut: Future[PoolResult]) -> PoolResult:
+    def result(self, ticket: PoolTicket) -> PoolResult:
         """The features of a submitted frame; a dead worker is :class:`FrontendPoolError`."""
         try:
-            return fut.result()
+            return ticket.future.result()
         except BrokenProcessPool as exc:
             raise FrontendPoolError(
                 "a front-end worker process died (killed, or out of memory?)") from exc
+        finally:
+            self._free.put(ticket.slot)
+
+    def discard(self, ticket: PoolTicket) -> None:
+        """Drop a submitted frame whose result is not wanted (its slot becomes free)."""
+        if not ticket.future.cancel():
+            with contextlib.suppress(Exception):
+                ticket.future.result()
+        self._free.put(ticket.slot)
 
     def close(self) -> None:
         """Stop the workers, dropping frames not yet started (idempotent)."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        self._frames.unlink()
 
     def __enter__(self) -> FrontendPool:
         return self

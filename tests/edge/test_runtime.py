@@ -149,3 +149,17 @@ def test_frontend_processes_give_exactly_the_results_of_the_in_process_front_end
         assert len(r1.recovered) == len(r2.recovered)
     assert s["frontend_processes"] == 2 and "front_wait" in s["stage_ms"]
     assert s["stage_ms"]["extract"] > 0
+
+
+def test_a_stream_stopped_early_leaves_the_front_end_processes_usable(recording: Path) -> None:
+    src = open_replay(recording)
+    rt = EdgeRuntime(Rectifier(src.calibration, src.rectification), NullMask(),
+                     RuntimeConfig(threaded_mapping=False, frontend_processes=1))
+    try:
+        for _ in range(4):  # each stream stops with frames read ahead and not tracked
+            stream = rt.process_stream(open_replay(recording))
+            assert next(stream).T_world_cam is not None
+            stream.close()
+        assert len(list(rt.process_stream(open_replay(recording)))) == len(src)
+    finally:
+        rt.close()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import tempfile
 
 import numpy as np
 import pytest
@@ -91,3 +92,30 @@ def test_pool_size_is_checked_and_auto_follows_the_cores(
         monkeypatch.setattr(os, "sched_getaffinity", lambda _pid, n=cores: set(range(n)))
         got[cores] = auto_frontend_processes()
     assert got == {1: 0, 2: 2, 3: 2, 4: 3, 16: 3}
+
+
+def _frame_files() -> set[str]:
+    folder = "/dev/shm" if os.path.isdir("/dev/shm") else tempfile.gettempdir()
+    return {n for n in os.listdir(folder) if n.startswith("edge-frames-")}
+
+
+def test_frames_travel_through_shared_slots_that_leave_no_file_and_are_reused() -> None:
+    left, right = _pair()
+    before = _frame_files()
+    with FrontendPool(CAM, 1, slots=2) as pool:
+        assert _frame_files() == before  # the name is gone once the workers mapped it
+        ref = pool.result(pool.submit(left, right))
+        # dropped tickets free their slots: more frames than slots go through
+        for _ in range(3):
+            pool.discard(pool.submit(left, right))
+            pool.discard(pool.submit(left, right))
+        # the caller may overwrite its arrays at once: the pool copied them
+        mine = left.copy()
+        t = pool.submit(mine, right)
+        mine[:] = 0
+        got = pool.result(t)
+        assert got.stereo is not None and ref.stereo is not None
+        np.testing.assert_array_equal(got.stereo.left.xy, ref.stereo.left.xy)
+        with pytest.raises(ValueError, match="pool's camera"):
+            pool.submit(left[:100], right)
+    assert _frame_files() == before
