@@ -262,7 +262,9 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         stop = stack.enter_context(handle_shutdown_signals())
         source: StereoSource = stack.enter_context(
-            open_replay(args.replay) if args.replay is not None else open_camera_or_fail(args)
+            # ground-truth masks are decoded only for --mask gt or --record (poses: always)
+            open_replay(args.replay, masks=args.mask == "gt" or args.record is not None)
+            if args.replay is not None else open_camera_or_fail(args)
         )
         rectifier = Rectifier(source.calibration, source.rectification)
         cam = rectifier.camera

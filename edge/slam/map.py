@@ -212,13 +212,20 @@ class Map:
                     out.append(self.keyframes[k2])
         return out
 
-    def local_point_rows(self, kfs: list[KeyFrame]) -> Rows:
-        """Unique live point rows seen by any of ``kfs``."""
+    def local_point_rows(self, kfs: list[KeyFrame], exclude: Rows | None = None) -> Rows:
+        """Live point rows seen by any of ``kfs`` and not in ``exclude``, ascending, unique.
+
+        Marked in one boolean array over the table (linear time, no sort of the keyframes'
+        concatenated rows)."""
         if not kfs:
             return np.zeros(0, np.int64)
-        rows = np.unique(np.concatenate([k.point_rows for k in kfs]))
-        rows = rows[rows >= 0]
-        return rows[self.points.alive[rows]]
+        seen = np.zeros(self.points.alive.shape[0], np.bool_)
+        for k in kfs:
+            seen[k.point_rows[k.point_rows >= 0]] = True
+        seen &= self.points.alive
+        if exclude is not None:
+            seen[exclude] = False
+        return np.flatnonzero(seen).astype(np.int64, copy=False)
 
     def erase_keyframe(self, kf_id: int) -> None:
         """Remove a keyframe, its observations, and points left without any observation."""

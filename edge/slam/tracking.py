@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -406,10 +407,12 @@ class Tracker:
         """
         obs = self.map.points.observations
         kfs = self.map.keyframes
-        ids = [k for r in frame.point_rows[frame.inliers()].tolist() for k in obs[r]]
-        if not ids:
+        rows = frame.point_rows[frame.inliers()].tolist()
+        # the keyframe ids of every observation of those points, gathered at C speed
+        ids = np.fromiter(chain.from_iterable(map(obs.__getitem__, rows)), np.int64)
+        if not ids.size:
             return
-        uniq, counts = np.unique(np.asarray(ids, np.int64), return_counts=True)
+        uniq, counts = np.unique(ids, return_counts=True)
         # most shared points first; on a tie the newest keyframe (ids grow with time)
         for i in np.lexsort((-uniq, -counts)).tolist():
             best = kfs.get(int(uniq[i]))
@@ -423,10 +426,9 @@ class Tracker:
         if self.ref_kf is None or self.ref_kf.id not in self.map.keyframes:
             return False
         kfs = self.map.local_keyframes(self.ref_kf, self.config.local_keyframes)
-        rows = self.map.local_point_rows(kfs)
         pts = self.map.points
         in_frame = frame.point_rows[frame.point_rows >= 0]
-        rows = np.setdiff1d(rows, in_frame, assume_unique=False)
+        rows = self.map.local_point_rows(kfs, exclude=in_frame)
         m, visible = self._search(frame, frame.T_cam_world, rows,
                                   radius=self.config.local_map_radius_px, ratio=0.8,
                                   use_normals=True)

@@ -157,8 +157,10 @@ def _interpolate_pose(t_gt: NDArray[np.int64], p: NDArray[np.float64], q: NDArra
 class EurocReader(StereoSource):
     """A EuRoC ASL folder as a ``StereoSource``; ``len(reader)`` and ``reader[i]`` work too."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, masks: bool = True) -> None:
+        """``masks`` False: frames carry no ground-truth mask (not read even where present)."""
         self.path = Path(path)
+        self.read_masks = masks
         self._decoder: ThreadPoolExecutor | None = None
         mav0 = find_mav0(self.path)
         if mav0 is None:
@@ -282,7 +284,7 @@ class EurocReader(StereoSource):
         i %= n
         t, lf, rf = self._pairs[i]
         size = self._calibration.left.size
-        mask_file = self._masks.get(t)
+        mask_file = self._masks.get(t) if self.read_masks else None
         mask = None if mask_file is None else np.asarray(self._image(mask_file, size) > 127)
         imu = None if self._imu is None else imu_between(
             *self._imu, int(self.t_ns[i - 1]) if i else None, t)

@@ -151,8 +151,11 @@ class _Blobs:
 class RecordingReader(StereoSource):
     """A native recording folder; ``len(reader)``, ``reader[i]`` and iteration yield frames."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, masks: bool = True) -> None:
+        """``masks`` False: frames carry no ground-truth mask (``gt_mask`` None) even when the
+        recording has them: they are not decoded (a 1280x720 PNG per frame)."""
         self.path = Path(path)
+        self.read_masks = masks
         self.skipped = SkipCounter()  # damaged frames skipped while iterating
         if not self.path.is_dir():
             raise RecordingError(self.path, "no such recording folder")
@@ -285,7 +288,7 @@ class RecordingReader(StereoSource):
                                                           int(self._sizes[i])),
                                         self.encoding, self.width, self.height)
             mask = None
-            if self._masks is not None and self._mask_rows[i] >= 0:
+            if self.read_masks and self._masks is not None and self._mask_rows[i] >= 0:
                 r = int(self._mask_rows[i])
                 mask = decode_mask(self._masks.view(int(self._mask_offsets[r]),
                                                     int(self._mask_sizes[r])),

@@ -33,8 +33,9 @@ def replay_kind(path: str | Path) -> str:
                          "folder (no mav0/cam0/data.csv)")
 
 
-def open_replay(path: str | Path) -> ReplaySource:
-    """Open the recorded folder ``path`` with the reader its contents call for."""
+def open_replay(path: str | Path, *, masks: bool = True) -> ReplaySource:
+    """Open the recorded folder ``path`` with the reader its contents call for; ``masks``
+    False leaves its ground-truth masks unread (frames' ``gt_mask`` None)."""
     if replay_kind(path) == "native":
-        return RecordingReader(path)
-    return EurocReader(path)
+        return RecordingReader(path, masks=masks)
+    return EurocReader(path, masks=masks)

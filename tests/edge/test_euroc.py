@@ -16,6 +16,7 @@ from edge.errors import RecordingError
 from edge.record.writer import RecordingWriter
 from edge.sources.euroc import EurocReader, load_sensor_yaml, write_euroc
 from edge.sources.recording import RecordingReader
+from edge.sources.replay import open_replay
 from edge.transforms import make_T, rotation_to_quat_xyzw, so3_exp
 from edge.types import StereoCalibration, StereoFrame
 from tests.edge.stereo_fixtures import (
@@ -202,3 +203,15 @@ def test_export_refuses_to_overwrite(tmp_path: Path) -> None:
     native, euroc = _native_and_euroc(tmp_path, rectified_calibration(64, 48), n=1)
     with RecordingReader(native) as r, pytest.raises(RecordingError, match="already exists"):
         write_euroc(euroc, r, r.calibration)
+
+
+def test_masks_false_leaves_the_ground_truth_masks_unread(tmp_path: Path) -> None:
+    """The runtime decodes the masks only for --mask gt: both readers skip them on request and
+    keep everything else."""
+    native, euroc = _native_and_euroc(tmp_path, rectified_calibration())
+    for path in (native, euroc):
+        with open_replay(path) as full, open_replay(path, masks=False) as bare:
+            for fa, fb in zip(full, bare, strict=True):
+                assert fa.gt_mask is not None and fa.gt_mask.any() and fb.gt_mask is None
+                np.testing.assert_array_equal(fa.left, fb.left)
+                assert fb.gt_T_world_cam is not None

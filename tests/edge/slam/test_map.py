@@ -59,3 +59,18 @@ def test_erasing_a_keyframe_drops_points_nobody_else_sees() -> None:
     assert m.points.alive[rows[0]]
     assert not m.points.alive[rows[1:]].any()
     assert m.points.n_obs[rows[0]] == 2
+
+
+def test_local_point_rows_are_the_live_rows_of_the_keyframes_minus_the_excluded() -> None:
+    m = Map()
+    a, b, c = _kf(m), _kf(m), _kf(m)
+    ra = m.create_stereo_points(a, np.arange(30))
+    rb = m.create_stereo_points(b, np.arange(10))
+    for i, r in enumerate(ra[:15].tolist()):  # b also sees half of a's points
+        m.add_observation(r, b, 20 + i)
+    m.create_stereo_points(c, np.arange(5))  # not asked for
+    m.erase_point(int(ra[3]))
+    got = m.local_point_rows([a, b], exclude=np.array([ra[7], rb[2]]))
+    want = sorted((set(ra.tolist()) | set(rb.tolist())) - {int(ra[3]), int(ra[7]), int(rb[2])})
+    assert got.dtype == np.int64 and got.tolist() == want
+    assert m.local_point_rows([]).size == 0
