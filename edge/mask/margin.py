@@ -7,7 +7,9 @@ keypoints too (measured in BENCHMARKS.md, "the mask margin"); the static backgro
 the keypoints next to the object.
 
 The margin is given in pixels at 1280 px wide and scaled with the image width. The grown mask is
-the one the SLAM uses, so it is also what ``--save-masks`` writes and what is published.
+the one the SLAM uses, so it is also what ``--save-masks`` writes and what is published. A
+provider with a ``mask_grown(frame, r_px)`` method (the network) grows its own mask, at its own
+resolution; the others' masks are dilated here, over the box of their dynamic pixels only.
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ class MarginMask:
         self._kernels: dict[int, np.ndarray] = {}
 
     def mask_for(self, frame: StereoFrame) -> BoolMask | None:
+        own = getattr(self.inner, "mask_grown", None)
+        if callable(own):  # a network grows its mask at its own resolution (OnnxMask)
+            grown: BoolMask | None = own(frame, margin_px(self.px_at_1280, frame.left.shape[1]))
+            return grown
         mask = self.inner.mask_for(frame)
         if mask is None or not mask.any():
             return mask
@@ -55,4 +61,20 @@ class MarginMask:
         if ker is None:
             ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
             self._kernels[r] = ker
-        return np.asarray(cv2.dilate(mask.view(np.uint8), ker), np.uint8) > 0
+        return grow(mask, ker, r)
+
+
+def grow(mask: BoolMask, kernel: np.ndarray, r: int) -> BoolMask:
+    """``mask`` dilated by ``kernel`` (``(2r + 1)``-square), computed only over the box of its
+    dynamic pixels grown by ``r``: nothing farther can change, so the result equals dilating
+    the whole image (a 41 px disc over a 1280x720 image cost 11 ms; a small object's box, a
+    fraction of that)."""
+    u8 = mask.view(np.uint8)
+    x, y, w, h = cv2.boundingRect(u8)
+    out = np.zeros(mask.shape, np.bool_)
+    if w == 0 or h == 0:
+        return out
+    x0, y0 = max(0, x - r), max(0, y - r)
+    x1, y1 = min(mask.shape[1], x + w + r), min(mask.shape[0], y + h + r)
+    out[y0:y1, x0:x1] = cv2.dilate(u8[y0:y1, x0:x1], kernel) > 0
+    return out

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from edge.errors import ModelError
 from edge.mask.manifest import PRECISIONS, ModelManifest
+from edge.mask.margin import grow
 from edge.types import BoolMask, GrayImage, StereoFrame
 
 log = logging.getLogger(__name__)
@@ -118,6 +119,7 @@ class OnnxMask:
         self._session = self._sessions[self.precision]
         self._sessions = {self.precision: self._session}  # free the other one
         self.times = MaskTimes()
+        self._kernels: dict[tuple[int, int], np.ndarray] = {}
         probe = ", ".join(f"{p} {ms:.2f} ms" for p, ms in self.probe_ms.items())
         log.info("mask model %s: %s (%s), input %dx%d, %d thread(s)", self.model_id,
                  self.precision, probe, w, h, threads)
@@ -200,12 +202,38 @@ class OnnxMask:
 
     def mask_for(self, frame: StereoFrame) -> BoolMask:
         """Bool ``(h, w)`` dynamic mask of ``frame.left`` (upsampled, ``prob > threshold``)."""
+        return self.mask_grown(frame, 0)
+
+    def _ellipse(self, rx: int, ry: int) -> np.ndarray:
+        ker = self._kernels.get((rx, ry))
+        if ker is None:
+            ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rx + 1, 2 * ry + 1))
+            self._kernels[(rx, ry)] = ker
+        return ker
+
+    def mask_grown(self, frame: StereoFrame, r_px: int) -> BoolMask:
+        """:meth:`mask_for` grown by ``r_px`` pixels of the image (``--mask-margin``).
+
+        The probability is dilated (a max filter over an ellipse of ``r_px`` scaled to the
+        network's size) *before* it is upsampled: the network's mask has no detail finer than
+        its own pixels, and the dilation costs what it costs at 320x192 instead of 1280x720
+        (11 ms for a 41 px disc there). The result covers :meth:`mask_for`'s, within a network
+        pixel of growing the upsampled mask itself; a margin under half a network pixel is grown
+        on the upsampled mask.
+        """
         left = frame.left
         prob = self.probability(left)
         t0 = time.perf_counter()
         h, w = left.shape
+        m = self.manifest
+        rx, ry = round(r_px * m.width / w), round(r_px * m.height / h)
+        small = r_px > 0 and (rx == 0 or ry == 0)  # under half a network pixel: grow below
+        if r_px > 0 and not small:
+            prob = cv2.dilate(prob, self._ellipse(rx, ry))
         up = cv2.resize(prob, (w, h), interpolation=cv2.INTER_LINEAR)
         mask = up > self.manifest.threshold
+        if small:
+            mask = grow(mask, self._ellipse(r_px, r_px), r_px)
         self.times.sum_ms["upsample"] += (time.perf_counter() - t0) * 1e3
         self.times.frames += 1
         return mask

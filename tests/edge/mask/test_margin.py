@@ -85,3 +85,53 @@ def test_a_network_gets_the_default_margin_and_the_others_none(tmp_path: Path) -
     a, b = raw.provider.mask_for(f), net.provider.mask_for(f)
     assert a is not None and b is not None
     assert (b >= a).all() and b.sum() > a.sum()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_growing_only_the_box_of_the_mask_equals_dilating_the_whole_image(seed: int) -> None:
+    import cv2
+
+    from edge.mask.margin import grow
+
+    rng = np.random.default_rng(seed)
+    mask = np.zeros((120, 200), bool)
+    for _ in range(3):  # blobs anywhere, the image border included
+        y, x = rng.integers(0, 120), rng.integers(0, 200)
+        mask[max(0, y - 5):y + 6, max(0, x - 8):x + 9] = True
+    r = int(rng.integers(1, 15))
+    ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    full = cv2.dilate(mask.view(np.uint8), ker) > 0
+    np.testing.assert_array_equal(grow(mask, ker, r), full)
+    assert not grow(np.zeros_like(mask), ker, r).any()
+
+
+def test_a_network_grows_its_mask_at_its_own_resolution_like_the_image_dilation(
+    tmp_path: Path,
+) -> None:
+    """A 64x48 network on a 256x192 image, margin 8 px: the probability is dilated at the
+    network's size (2 px there). The mask covers the raw one and matches the full-size
+    dilation of the raw mask within a network pixel."""
+    import cv2
+
+    from edge.mask.margin import grow
+
+    path = write_tiny_model(tmp_path, h=48, w=64)
+    cam = RectifiedCamera(width=256, height=192, fx=100.0, fy=100.0, cx=128.0, cy=96.0,
+                          baseline_m=0.1)
+    raw = open_mask(str(path), recording=None, camera=cam, margin=0)
+    net = open_mask(str(path), recording=None, camera=cam, margin=40.0)  # 8 px at 256 wide
+    assert "margin 8 px" in net.label
+    img = np.full((192, 256), 40, np.uint8)
+    cv2.circle(img, (128, 96), 30, 210, -1)
+    f = StereoFrame(index=0, t_ns=0, left=img, right=img)
+    a, b = raw.provider.mask_for(f), net.provider.mask_for(f)
+    assert a is not None and b is not None and a.any()
+    ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (17, 17))
+    full = grow(a, ker, 8)
+    assert (b >= a).all()
+    iou = (b & full).sum() / (b | full).sum()
+    assert iou > 0.9
+    # within a network pixel (4 px here) of the full-size growth, everywhere
+    dist_out = cv2.distanceTransform((~full).view(np.uint8), cv2.DIST_L2, 5)
+    dist_in = cv2.distanceTransform(full.view(np.uint8), cv2.DIST_L2, 5)
+    assert dist_out[b].max() <= 4.5 and dist_in[~b].max() <= 4.5
