@@ -229,7 +229,7 @@ class OnnxMask:
         rx, ry = round(r_px * m.width / w), round(r_px * m.height / h)
         small = r_px > 0 and (rx == 0 or ry == 0)  # under half a network pixel: grow below
         if r_px > 0 and not small:
-            prob = cv2.dilate(prob, self._ellipse(rx, ry))
+            prob = np.asarray(cv2.dilate(prob, self._ellipse(rx, ry)), np.float32)
         up = cv2.resize(prob, (w, h), interpolation=cv2.INTER_LINEAR)
         mask = up > self.manifest.threshold
         if small:
