@@ -1,6 +1,7 @@
 """Whole-loop speed with and without a mask, measured side by side in one process.
 
     python -m bench.mask_speed RECORDING [--mask none --mask model ...] [--repeats 3]
+                               [--frontend-processes N]
 
 Each repeat runs every ``--mask`` once over the whole recording (read, rectify, mask, ORB,
 stereo matching, tracking with the local-mapping thread; nothing published), in turn, so that
@@ -20,20 +21,23 @@ import numpy as np
 
 from edge.calib.rectify import Rectifier
 from edge.cli_util import run_with_error_boundary, setup_logging
+from edge.features.frontend_pool import auto_frontend_processes
 from edge.mask.select import open_mask
 from edge.runtime import EdgeRuntime, RuntimeConfig
 from edge.sources.replay import open_replay
 
 
 def one_run(recording: Path, spec: str, mono: bool = False,
-            max_frames: int | None = None) -> tuple[int, float, str]:
-    """``(frames, wall seconds, mask id)`` of one whole-loop run (start-up not counted)."""
-    with open_replay(recording) as src:
+            max_frames: int | None = None, processes: int = 0) -> tuple[int, float, str]:
+    """``(frames, wall seconds, mask id)`` of one whole-loop run (start-up not counted);
+    ``processes``: front-end worker processes (0: threads)."""
+    with open_replay(recording, masks=spec == "gt") as src:
         rect = Rectifier(src.calibration, src.rectification)
         choice = open_mask(spec, recording=recording, camera=rect.camera)
         rt = EdgeRuntime(rect, choice.provider,
                          RuntimeConfig(mono=mono, fps=float(getattr(src, "rate_hz", 20.0)),
-                                       model_id=choice.model_id))
+                                       model_id=choice.model_id,
+                                       frontend_processes=processes))
         n = 0
         t0 = time.perf_counter()
         try:
@@ -55,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--mono", action="store_true")
     p.add_argument("--max-frames", type=int)
+    p.add_argument("--frontend-processes", type=int, default=auto_frontend_processes(),
+                   help="front-end worker processes, as edge-slam's (default: edge-slam's auto, "
+                        "%(default)s here; 0: threads)")
     args = p.parse_args(argv)
     setup_logging(False)
     masks = args.masks or ["none", "model"]
@@ -64,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         ids: dict[str, str] = {}
         for r in range(args.repeats):
             for m in masks:
-                n, wall, ids[m] = one_run(args.recording, m, args.mono, args.max_frames)
+                n, wall, ids[m] = one_run(args.recording, m, args.mono, args.max_frames,
+                                          args.frontend_processes)
                 walls[m].append(wall)
                 print(f"repeat {r}: {ids[m]:<24} {n} frames in {wall:6.2f} s = "
                       f"{n / wall:5.1f} frames/s", flush=True)
