@@ -14,10 +14,12 @@ quotas exactly as in :meth:`StereoFrontend.process`: the results equal the in-pr
 end's bit for bit. Frames are submitted in order and their results are
 taken in order; the pool does not reorder.
 
-Workers are started with ``spawn`` (safe next to the caller's threads), ignore SIGINT and
-SIGTERM (the caller's own shutdown handling stops them: a Ctrl-C in a terminal reaches the whole
-process group) and run numpy's BLAS in their own thread. A worker that dies is one clear
-:class:`FrontendPoolError`, not a hang.
+Workers are started with ``spawn`` (safe next to the caller's threads), ignore SIGINT (the
+caller's own shutdown handling stops them: a Ctrl-C in a terminal reaches the whole process
+group) and run numpy's BLAS in their own thread. SIGTERM keeps its default: when a worker dies,
+the pool ends the others with it (a worker ignoring it would hang that), so a service manager
+should send SIGTERM to the main process only (systemd: ``KillMode=mixed``). A worker that dies
+is one clear :class:`FrontendPoolError`, not a hang.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from edge.errors import EdgeError
 from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbConfig
 from edge.features.stereo_match import StereoMatchConfig
@@ -61,8 +64,8 @@ def auto_frontend_processes() -> int:
     return 2 if cores < 4 else 3
 
 
-class FrontendPoolError(RuntimeError):
-    """A front-end worker process failed or could not be started."""
+class FrontendPoolError(EdgeError, RuntimeError):
+    """A front-end worker process failed or could not be started (the CLI: one error line)."""
 
 
 @dataclass(frozen=True)
@@ -123,8 +126,9 @@ class _Worker:
 
 def _start_worker(camera: RectifiedCamera, orb: OrbConfig, stereo: StereoMatchConfig,
                   frames: tuple[str, int]) -> None:
+    # Ctrl-C in a terminal reaches the whole process group: the caller's own handling stops us.
+    # SIGTERM keeps its default: the pool ends its workers with it when one of them died.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     from edge.native_tuning import keep_freed_memory, limit_blas_threads
 
     limit_blas_threads(1)

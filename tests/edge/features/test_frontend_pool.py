@@ -5,10 +5,12 @@ from __future__ import annotations
 import os
 import signal
 import tempfile
+import threading
 
 import numpy as np
 import pytest
 
+from edge.errors import EdgeError
 from edge.features.frontend import StereoFrontend
 from edge.features.frontend_pool import FrontendPool, FrontendPoolError, auto_frontend_processes
 from edge.types import RectifiedCamera
@@ -53,20 +55,27 @@ def test_workers_give_the_in_process_features_with_and_without_a_mask() -> None:
     assert np.isfinite(d).sum() > 20 and abs(np.nanmedian(d) - 8.0) < 0.5
 
 
-def test_a_worker_that_dies_is_one_clear_error() -> None:
+def test_a_worker_that_dies_is_one_clear_error_and_the_others_stop() -> None:
     left, right = _pair()
-    pool = FrontendPool(CAM, 1)
+    pool = FrontendPool(CAM, 2)
     try:
         pool.result(pool.submit(left, right))
         pids = list(pool._pool._processes)  # type: ignore[union-attr]
-        assert pids
-        for pid in pids:
-            os.kill(pid, signal.SIGKILL)
+        assert len(pids) == 2
+        os.kill(pids[0], signal.SIGKILL)
         with pytest.raises(FrontendPoolError, match="died"):
             for _ in range(3):  # the death may be seen at submit or at result
                 pool.result(pool.submit(left, right))
+        assert isinstance(FrontendPoolError("x"), EdgeError)  # the CLI prints one line
     finally:
-        pool.close()
+        # the survivor is ended too: no hang waiting for it (a thread, so a hang fails the test)
+        closer = threading.Thread(target=pool.close, daemon=True)
+        closer.start()
+        closer.join(timeout=20)
+        assert not closer.is_alive(), "closing the pool hung on the surviving worker"
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
     with pytest.raises(FrontendPoolError, match="closed"):
         pool.submit(left, right)
 
