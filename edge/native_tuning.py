@@ -22,7 +22,9 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import logging
+import math
 import os
+from pathlib import Path
 
 log = logging.getLogger(__name__)
 
@@ -73,3 +75,72 @@ def keep_freed_memory(
     mallopt.restype = ctypes.c_int
     ok = mallopt(_M_MMAP_THRESHOLD, mmap_threshold) == 1
     return mallopt(_M_TRIM_THRESHOLD, trim_threshold) == 1 and ok
+
+
+def usable_cores(cgroup_root: Path = Path("/sys/fs/cgroup"),
+                 proc_cgroup: Path = Path("/proc/self/cgroup")) -> int:
+    """The cores this process can use: its CPU affinity, capped by a cgroup CPU quota.
+
+    A container or a systemd unit (``CPUQuota=``) may give a process fewer cores than it can
+    see: cgroup v2 ``cpu.max`` (``QUOTA PERIOD`` or ``max``) along the process's cgroup and its
+    parents, or cgroup v1 ``cpu.cfs_quota_us`` / ``cpu.cfs_period_us``. A fractional quota
+    counts as the next whole core. Unreadable files mean no quota.
+    """
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    quota = _cgroup_cpu_quota(cgroup_root, proc_cgroup)
+    if quota is not None:
+        cores = min(cores, max(1, math.ceil(quota - 1e-9)))
+    return max(1, cores)
+
+
+def _cgroup_cpu_quota(root: Path, proc_cgroup: Path) -> float | None:
+    """Cores' worth of CPU time the cgroups allow (the smallest along the path), or None."""
+    try:
+        lines = proc_cgroup.read_text().splitlines()
+    except OSError:
+        return None
+    limits: list[float] = []
+    for line in lines:
+        parts = line.split(":", 2)
+        if len(parts) != 3:
+            continue
+        _, controllers, path = parts
+        rel = path.strip("/")
+        if controllers == "":  # cgroup v2: cpu.max from the process's cgroup up to the root
+            base = root if (root / "cgroup.controllers").exists() else root / "unified"
+            for d in _up_to(base, rel):
+                limits.extend(_v2_limit(d / "cpu.max"))
+        elif "cpu" in controllers.split(","):
+            for mount in (root / controllers, root / "cpu", root / "cpu,cpuacct"):
+                if mount.is_dir():
+                    for d in _up_to(mount, rel):
+                        limits.extend(_v1_limit(d))
+                    break
+    return min(limits) if limits else None
+
+
+def _up_to(base: Path, rel: str) -> list[Path]:
+    """``base/rel`` and each parent folder up to ``base`` (those that exist)."""
+    parts = [p for p in rel.split("/") if p]
+    dirs = [base.joinpath(*parts[:i]) for i in range(len(parts), -1, -1)]
+    return [d for d in dirs if d.is_dir()]
+
+
+def _v2_limit(path: Path) -> list[float]:
+    try:
+        quota, period = path.read_text().split()[:2]
+        return [] if quota == "max" else [int(quota) / int(period)]
+    except (OSError, ValueError):
+        return []
+
+
+def _v1_limit(folder: Path) -> list[float]:
+    try:
+        quota = int((folder / "cpu.cfs_quota_us").read_text())
+        period = int((folder / "cpu.cfs_period_us").read_text())
+    except (OSError, ValueError):
+        return []
+    return [quota / period] if quota > 0 and period > 0 else []

@@ -42,6 +42,7 @@ from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbConfig
 from edge.features.stereo_match import StereoMatchConfig
 from edge.features.types import Keypoints, StereoKeypoints
+from edge.native_tuning import keep_freed_memory, limit_blas_threads, usable_cores
 from edge.types import BoolMask, GrayImage, RectifiedCamera
 
 #: Seconds to wait for the workers to start (imports of numpy and OpenCV in a fresh interpreter).
@@ -52,13 +53,11 @@ SLOT_TIMEOUT_S = 30.0
 
 
 def auto_frontend_processes() -> int:
-    """Front-end processes for the cores this process may use: none on one core (threads do
+    """Front-end processes for the cores this process may use (its affinity, capped by a
+    cgroup CPU quota: :func:`edge.native_tuning.usable_cores`): none on one core (threads do
     as well), 2 on two or three (measured on 2 cores: 2 beat 1 and 3, BENCHMARKS.md), 3 from
     four cores on (tracking, in the caller, then keeps up with three extracting processes)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
+    cores = usable_cores()
     if cores < 2:
         return 0
     return 2 if cores < 4 else 3
@@ -129,8 +128,6 @@ def _start_worker(camera: RectifiedCamera, orb: OrbConfig, stereo: StereoMatchCo
     # Ctrl-C in a terminal reaches the whole process group: the caller's own handling stops us.
     # SIGTERM keeps its default: the pool ends its workers with it when one of them died.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from edge.native_tuning import keep_freed_memory, limit_blas_threads
-
     limit_blas_threads(1)
     keep_freed_memory()
     _Worker.frames = SharedFrames(frames[1], camera.height, camera.width, frames[0])

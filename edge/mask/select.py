@@ -18,7 +18,6 @@ output) happens here, before the first frame; a problem is one :class:`edge.erro
 from __future__ import annotations
 
 import argparse
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from edge.mask.lk import LucasKanadeMask
 from edge.mask.manifest import DEFAULT_MANIFEST, load_manifest, manifest_path_for
 from edge.mask.margin import NETWORK_MARGIN_1280, MarginMask, check_margin, margin_px
 from edge.mask.model import OnnxMask
+from edge.native_tuning import usable_cores
 from edge.types import RectifiedCamera
 
 #: The repository root (where models/ lives in a source checkout or an editable install).
@@ -113,7 +113,7 @@ def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
 
 def _open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
                precision: str, threads: int | None) -> MaskChoice:
-    n_threads = threads if threads is not None else max(1, (os.cpu_count() or 2) // 2)
+    n_threads = threads if threads is not None else max(1, usable_cores() // 2)
     if n_threads < 1:
         raise InputError(None, f"--mask-threads must be at least 1, got {n_threads}")
     if spec == "model":

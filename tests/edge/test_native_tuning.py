@@ -6,12 +6,19 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from edge.native_tuning import BLAS_ENV, MALLOC_ENV, keep_freed_memory, limit_blas_threads
+from edge.native_tuning import (
+    BLAS_ENV,
+    MALLOC_ENV,
+    keep_freed_memory,
+    limit_blas_threads,
+    usable_cores,
+)
 
 
 def _blas_threads() -> list[int]:
@@ -74,3 +81,41 @@ def test_freed_memory_is_reused_without_page_faults() -> None:
 def test_a_malloc_environment_choice_wins(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "131072")
     assert not keep_freed_memory()
+
+
+def _tree(root: Path, files: dict[str, str]) -> None:
+    for rel, text in files.items():
+        f = root / rel
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(text)
+
+
+def test_usable_cores_follow_a_cgroup_v2_quota_along_the_path(tmp_path: Path) -> None:
+    cg, proc = tmp_path / "cg", tmp_path / "cgroup"
+    _tree(cg, {"cgroup.controllers": "cpu\n", "cpu.max": "max 100000\n",
+               "system.slice/cpu.max": "150000 100000\n",  # a parent: 1.5 cores
+               "system.slice/edge-slam.service/cpu.max": "max 100000\n"})
+    proc.write_text("0::/system.slice/edge-slam.service\n")
+    seen = len(os.sched_getaffinity(0))
+    assert usable_cores(cg, proc) == min(seen, 2)  # 1.5 cores -> 2
+    (cg / "system.slice/cpu.max").write_text("50000 100000\n")  # half a core
+    assert usable_cores(cg, proc) == 1
+    (cg / "system.slice/cpu.max").write_text("max 100000\n")
+    assert usable_cores(cg, proc) == seen
+
+
+def test_usable_cores_follow_a_cgroup_v1_quota_and_ignore_what_is_unreadable(
+    tmp_path: Path,
+) -> None:
+    cg, proc = tmp_path / "cg", tmp_path / "cgroup"
+    _tree(cg, {"cpu,cpuacct/docker/abc/cpu.cfs_quota_us": "100000\n",
+               "cpu,cpuacct/docker/abc/cpu.cfs_period_us": "100000\n",
+               "cpu,cpuacct/cpu.cfs_quota_us": "-1\n", "cpu,cpuacct/cpu.cfs_period_us": "100000\n"})
+    proc.write_text("5:memory:/docker/abc\n4:cpu,cpuacct:/docker/abc\n")
+    assert usable_cores(cg, proc) == 1
+    seen = len(os.sched_getaffinity(0))
+    assert usable_cores(cg, tmp_path / "missing") == seen  # no /proc file: no quota
+    proc.write_text("garbage\n4:cpu,cpuacct:/elsewhere\n")  # path not mounted here: the root
+    assert usable_cores(cg, proc) == seen
+    (cg / "cpu,cpuacct/cpu.cfs_quota_us").write_text("not a number\n")
+    assert usable_cores(cg, proc) == seen

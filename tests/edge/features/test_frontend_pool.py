@@ -94,11 +94,13 @@ def test_workers_ignore_ctrl_c_of_the_terminal() -> None:
 def test_pool_size_is_checked_and_auto_follows_the_cores(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
+    import edge.features.frontend_pool as fp
+
     with pytest.raises(ValueError, match="at least 1"):
         FrontendPool(CAM, 0)
     got = {}
     for cores in (1, 2, 3, 4, 16):
-        monkeypatch.setattr(os, "sched_getaffinity", lambda _pid, n=cores: set(range(n)))
+        monkeypatch.setattr(fp, "usable_cores", lambda n=cores: n)
         got[cores] = auto_frontend_processes()
     assert got == {1: 0, 2: 2, 3: 2, 4: 3, 16: 3}
 
