@@ -84,11 +84,16 @@ class DeepLabLite(nn.Module):
 
 
 class ProbDynamic(nn.Module):
-    """The exported graph: ``image (1,1,H,W) -> prob_dynamic (1,1,H,W)`` (softmax inside)."""
+    """The exported graph: ``image (1,1,H,W) -> prob_dynamic (1,1,H,W)``.
+
+    ``softmax(logits)[:, 1]`` of two classes is ``sigmoid(logit_dynamic - logit_static)``; the
+    graph computes the latter: ONNX Runtime's channel softmax over the full-size logits took a
+    third of the network's CPU time (``training_offline.rehead``)."""
 
     def __init__(self, net: DeepLabLite) -> None:
         super().__init__()
         self.net = net
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.softmax(self.net(x), dim=1)[:, 1:2]
+        logits = self.net(x)
+        return torch.sigmoid(logits[:, 1:2] - logits[:, 0:1])

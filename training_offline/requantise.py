@@ -103,7 +103,7 @@ def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
         sessions = {"fp32": session(fp32), "int8": session(part)}
         thr = float(man["threshold"])
         for rec in evaluate:
-            row = ev.setdefault(rec.name, {})
+            row = ev.setdefault(str(rec), {})  # the trainer's --evaluate keys: the path as given
             for kind, sess in sessions.items():
                 def segment(im: NDArray[np.uint8], s: Any = sess) -> NDArray[np.bool_]:
                     return np.asarray(onnx_infer(s, [im], p)[0] > thr, bool)

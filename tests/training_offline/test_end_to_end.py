@@ -106,7 +106,7 @@ def test_requantise_makes_a_loadable_int8_and_keeps_the_manifest_honest(
     assert new["files"]["int8"]["sha256"] == file_sha256(folder / "car.int8.onnx")
     ev = new["metrics"]["evaluation"]
     assert ev["elsewhere"] == {"iou_fp32": 0.5}  # the old int8 figures described another file
-    row = ev["easy_car"]
+    row = ev[str(gt_rec)]  # keyed as the trainer keys its --evaluate recordings
     assert abs(row["iou_fp32"] - row["iou_int8"]) < 0.05
     net = OnnxMask(load_manifest(path), precision="int8")  # the runtime accepts it
     assert net.precision == "int8"
