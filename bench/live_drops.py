@@ -1,11 +1,13 @@
 """A live camera faster than the runtime: frames dropped and counted, latency, what waits.
 
-``python -m bench.live_drops RECORDING [--rate 30] [--frames 600] [--busy]``
+``python -m bench.live_drops RECORDING [--rate 30] [--frames 600] [--busy] [--mask SPEC]
+[--frontend-processes N]``
 
 No camera needed: :class:`PacedCamera` plays a recording's frames at ``--rate`` Hz, stamped with
 the host's monotonic clock when they "arrive", like a camera that does not wait for anyone. It goes
 through :class:`edge.sources.newest.NewestFrames` (as ``--camera`` does) into
-``EdgeRuntime.process_stream(source, 0)`` (no read-ahead, as for cameras; no mask). ``--busy``
+``EdgeRuntime.process_stream(source, 0)`` (no read-ahead, as for cameras; ``--mask``, default
+none; front-end processes as ``edge-slam``'s ``auto`` unless ``--frontend-processes``). ``--busy``
 starts a process that keeps one core busy meanwhile (issue 11's load case). Prints one JSON line:
 frames produced, processed and dropped (``produced == processed + dropped``), the latency from a
 frame's arrival to its pose (median, p95, max, ms) and the most frames ever waiting.
@@ -25,7 +27,8 @@ import numpy as np
 
 from edge.calib.io import StereoRectification
 from edge.calib.rectify import Rectifier
-from edge.mask.base import NullMask
+from edge.features.frontend_pool import auto_frontend_processes
+from edge.mask.select import open_mask
 from edge.runtime import EdgeRuntime, RuntimeConfig
 from edge.sources.base import StereoSource
 from edge.sources.newest import NewestFrames
@@ -37,7 +40,7 @@ class PacedCamera(StereoSource):
     """``n`` frames of ``recording`` (cycled), one every ``1 / rate_hz`` s, host-stamped."""
 
     def __init__(self, recording: Path, n: int, rate_hz: float) -> None:
-        self._rec = open_replay(recording)
+        self._rec = open_replay(recording, masks=False)
         self._n = n
         self.rate_hz = rate_hz
         self.produced_t_ns: list[int] = []
@@ -70,13 +73,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=30.0, help="camera rate, Hz")
     p.add_argument("--frames", type=int, default=600)
     p.add_argument("--busy", action="store_true", help="keep one core busy meanwhile")
+    p.add_argument("--mask", default="none", metavar="SPEC", help="an edge-slam --mask")
+    p.add_argument("--frontend-processes", type=int, default=auto_frontend_processes(),
+                   help="front-end worker processes (default: edge-slam's auto, %(default)s)")
     args = p.parse_args(argv)
     hog = (subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.busy
            else None)
     try:
         src = NewestFrames(PacedCamera(args.recording, args.frames, args.rate))
-        rt = EdgeRuntime(Rectifier(src.calibration, src.rectification), NullMask(),
-                         RuntimeConfig(fps=args.rate))
+        rect = Rectifier(src.calibration, src.rectification)
+        masks = open_mask(args.mask, recording=None, camera=rect.camera)
+        rt = EdgeRuntime(rect, masks.provider,
+                         RuntimeConfig(fps=args.rate, model_id=masks.model_id,
+                                       frontend_processes=args.frontend_processes))
         latency_ms: list[float] = []
         waiting = 0
         try:
@@ -92,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
             hog.wait()
     lat = np.array(latency_ms)
     print(json.dumps({
-        "rate_hz": args.rate, "busy": args.busy, "produced": src.produced,
+        "rate_hz": args.rate, "busy": args.busy, "mask": masks.model_id,
+        "frontend_processes": args.frontend_processes, "produced": src.produced,
         "processed": len(lat), "dropped": src.dropped,
         "latency_ms": {"median": round(float(np.median(lat)), 1),
                        "p95": round(float(np.percentile(lat, 95)), 1),
