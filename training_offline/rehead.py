@@ -19,7 +19,6 @@ model exported before that, without retraining:
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -33,7 +32,7 @@ from onnx import helper, numpy_helper
 from edge.errors import EdgeError
 from training_offline.export import onnx_infer, session
 from training_offline.frames import LeftImages
-from training_offline.requantise import _params, requantise
+from training_offline.requantise import params_of, requantise, run_manifest_tool
 from training_offline.workdir import file_sha256, write_json
 
 #: Largest difference allowed between the old and the new head's probabilities.
@@ -91,7 +90,7 @@ def rehead(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
         raise EdgeError(f"{fp32}: its sha256 is not the manifest's; not touching this model")
     part = fp32.with_name(fp32.name + ".new")
     onnx.save(sigmoid_head(onnx.load(str(fp32))), str(part))
-    p = _params(man)
+    p = params_of(man)
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 256, (p.input_h, p.input_w), dtype=np.uint8)]
     for r in man["training"]["recordings"]:
@@ -121,18 +120,10 @@ def rehead(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m training_offline.rehead",
-                                 description=__doc__.split("\n\n")[0])
-    ap.add_argument("manifest", type=Path)
-    ap.add_argument("--evaluate", nargs="*", type=Path, default=[], metavar="REC",
-                    help="recordings with ground-truth masks to measure fp32 and int8 on")
-    args = ap.parse_args(argv)
-    try:
-        man = rehead(args.manifest, args.evaluate)
-    except (EdgeError, OSError, KeyError, ValueError) as e:
-        print(f"rehead: error: {e}", file=sys.stderr)
+    man = run_manifest_tool("rehead", __doc__ or "", rehead, argv)
+    if man is None:
         return 2
-    print(f"{args.manifest}: {man['model_id']}; latency fp32 {man['latency_ms']['fp32']} ms, "
+    print(f"{man['model_id']}: latency fp32 {man['latency_ms']['fp32']} ms, "
           f"int8 {man['latency_ms']['int8']} ms")
     return 0
 

@@ -21,7 +21,7 @@ import argparse
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +58,8 @@ class _Frames(Sequence[NDArray[np.uint8]]):
         return self._views[k][i - start]
 
 
-def _params(man: dict[str, Any]) -> TrainParams:
+def params_of(man: dict[str, Any]) -> TrainParams:
+    """The input size and normalisation a manifest records, as the trainer's parameters."""
     return TrainParams(input_w=int(man["input"]["width"]), input_h=int(man["input"]["height"]),
                        mean=float(man["normalisation"]["mean"]),
                        std=float(man["normalisation"]["std"]))
@@ -77,7 +78,7 @@ def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
     if missing:
         raise EdgeError(f"{missing[0]}: a training recording of {manifest_path} is not here "
                         "(run from the folder the trainer ran in); its frames calibrate int8")
-    p = _params(man)
+    p = params_of(man)
     int8_name = man["files"].get("int8", {}).get("path") or fp32.stem + ".int8.onnx"
     int8 = folder / int8_name
     part = int8.with_name(int8.name + ".new")
@@ -119,19 +120,28 @@ def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
     return man
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m training_offline.requantise",
-                                 description=__doc__.split("\n\n")[0])
+def run_manifest_tool(name: str, doc: str, tool: Callable[[Path, list[Path]], dict[str, Any]],
+                      argv: list[str] | None) -> dict[str, Any] | None:
+    """``python -m training_offline.NAME MANIFEST [--evaluate REC ...]``: the new manifest, or
+    None after one ``NAME: error: ...`` line."""
+    ap = argparse.ArgumentParser(prog=f"python -m training_offline.{name}",
+                                 description=doc.split("\n\n", maxsplit=1)[0])
     ap.add_argument("manifest", type=Path)
     ap.add_argument("--evaluate", nargs="*", type=Path, default=[], metavar="REC",
                     help="recordings with ground-truth masks to measure fp32 and int8 on")
     args = ap.parse_args(argv)
     try:
-        man = requantise(args.manifest, args.evaluate)
+        return tool(args.manifest, args.evaluate)
     except (EdgeError, OSError, KeyError, ValueError) as e:
-        print(f"requantise: error: {e}", file=sys.stderr)
+        print(f"{name}: error: {e}", file=sys.stderr)
+        return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    man = run_manifest_tool("requantise", __doc__ or "", requantise, argv)
+    if man is None:
         return 2
-    print(f"{args.manifest}: int8 {man['files']['int8']['sha256'][:12]} "
+    print(f"{man['model_id']}: int8 {man['files']['int8']['sha256'][:12]} "
           f"({man['files']['int8']['bytes'] / 1e6:.2f} MB); latency fp32 "
           f"{man['latency_ms']['fp32']} ms, int8 {man['latency_ms']['int8']} ms")
     for name, row in man["metrics"].get("evaluation", {}).items():
