@@ -206,12 +206,14 @@ class EdgeRuntime:
         self._mask_pool = (ThreadPoolExecutor(1, thread_name_prefix="mask")
                            if self._has_mask and config.frontend_processes == 0 else None)
         self.image_check = ImageCheck(stereo=not config.mono)
+        # The feature front end: in this process (threads), or in worker processes.
         orb = OrbConfig(n_features=config.n_features)
-        self.frontend = StereoFrontend(
-            self.camera, orb, parallel=not config.mono and config.frontend_processes == 0
-        )
-        self.pool = (FrontendPool(self.camera, config.frontend_processes, orb)
-                     if config.frontend_processes > 0 else None)
+        self.frontend: StereoFrontend | None = None
+        self.pool: FrontendPool | None = None
+        if config.frontend_processes > 0:
+            self.pool = FrontendPool(self.camera, config.frontend_processes, orb)
+        else:
+            self.frontend = StereoFrontend(self.camera, orb, parallel=not config.mono)
         self.map = Map()
         self.mapping = LocalMapping(
             self.map,
@@ -331,6 +333,7 @@ class EdgeRuntime:
             return mask
 
         dynamic = None if fut is None else wait_for_mask
+        assert self.frontend is not None  # no front-end processes: the front end is here
         if self.config.mono:
             kps, _ = self.frontend.process_mono(rect.left, dynamic)
             slam_frame = Frame.from_mono(frame.index, frame.t_ns, kps, self.camera)
@@ -476,7 +479,8 @@ class EdgeRuntime:
                 self._log_outliers(h, TrackingState.INITIALIZING, self.map.map_id, None)
         self._held = []
         self.mapping.stop()
-        self.frontend.close()
+        if self.frontend is not None:
+            self.frontend.close()
         if self.pool is not None:
             self.pool.close()
         if self._mask_pool is not None:

@@ -93,7 +93,7 @@ class SharedFrames:
     """
 
     def __init__(self, slots: int, height: int, width: int, path: str | None = None) -> None:
-        self.slots, self.height, self.width = slots, height, width
+        self.slots = slots
         if path is None:
             folder = "/dev/shm" if os.path.isdir("/dev/shm") else tempfile.gettempdir()
             fd, path = tempfile.mkstemp(prefix="edge-frames-", dir=folder)
@@ -105,7 +105,9 @@ class SharedFrames:
         else:
             self.owner = False
         self.path: str | None = path
-        self.array = np.memmap(path, np.uint8, "r+", shape=(slots, 3, height, width))
+        # the workers only read what the caller wrote
+        self.array = np.memmap(path, np.uint8, "r+" if self.owner else "r",
+                               shape=(slots, 3, height, width))
 
     def unlink(self) -> None:
         """Remove the file's name (the mapping stays valid); idempotent."""
