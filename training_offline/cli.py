@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="training steps of each per-object network (default 300)")
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu",
                    help="where to train (default cpu)")
+    p.add_argument("--pyramid-levels", type=int, default=3, metavar="N",
+                   help="the exported network also runs on the image halved N-1 times and "
+                        "keeps the most probable: objects closer, so larger, than in the "
+                        "training recordings are found (default 3: up to 4x; 1: off)")
     p.add_argument("--no-int8", action="store_true", help="skip the int8 model")
     p.add_argument("--evaluate", type=Path, nargs="*", default=[], metavar="REC",
                    help="recordings with ground-truth masks the network never saw, measured "
@@ -75,6 +79,18 @@ def check_out(out: Path) -> str:
     except OSError as e:
         raise InputError(parent, f"--out: cannot write here ({e.strerror})") from None
     return out.stem
+
+
+def check_pyramid(levels: int, width: int, height: int) -> None:
+    """One clear error when the network's input cannot be halved ``levels - 1`` times."""
+    from training_offline.model import pyramid_divisor
+
+    if levels < 1:
+        raise InputError(None, f"--pyramid-levels must be at least 1, got {levels}")
+    d = pyramid_divisor(levels)
+    if width % d or height % d:
+        raise InputError(None, f"--pyramid-levels {levels}: the network's input {width}x{height}"
+                               f" must be a multiple of {d} for that many levels")
 
 
 def check_recordings(recs: list[Path]) -> None:
@@ -123,7 +139,9 @@ def run(args: argparse.Namespace) -> int:
     if args.runs < 1:
         raise InputError(None, f"--runs must be at least 1, got {args.runs}")
     cfg = TrainerConfig(runs=args.runs, jobs=args.jobs, procedure=args.procedure,
-                        device=args.device, int8=not args.no_int8)
+                        device=args.device, int8=not args.no_int8,
+                        pyramid_levels=args.pyramid_levels)
+    check_pyramid(cfg.pyramid_levels, cfg.input_w, cfg.input_h)
     if args.steps is not None:
         cfg = dataclasses.replace(cfg, steps_final=max(1, args.steps))
     if args.steps_per_object is not None:

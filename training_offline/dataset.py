@@ -27,6 +27,10 @@ class AugmentParams:
     brightness: float = 30.0
     blur_p: float = 0.3
     max_noise: float = 4.0
+    #: crops zoomed *out* (down to ``min_zoom``), a share of the crops not zoomed on the object:
+    #: what the coarse pyramid levels of the exported graph show the network
+    zoom_out_fraction: float = 0.3
+    min_zoom: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -59,22 +63,34 @@ def augment(s: Sample, out_w: int, out_h: int, rng: np.random.Generator,
         ys, xs = np.nonzero(s.mask)
         k = int(rng.integers(xs.shape[0]))
         cx, cy = float(xs[k]), float(ys[k])
+    elif p.zoom_out_fraction > 0 and rng.random() < p.zoom_out_fraction:
+        zoom = float(np.exp(rng.uniform(np.log(p.min_zoom), 0.0)))
+        cx, cy = float(rng.uniform(0, w)), float(rng.uniform(0, h))
     else:
         zoom = float(rng.uniform(1.0, 1.6))
         cx, cy = float(rng.uniform(0, w)), float(rng.uniform(0, h))
     cw = min(w, h * aspect) / zoom * view
     ch = cw / aspect
-    cx = float(np.clip(cx + rng.normal(0, cw / 4), cw / 2, w - cw / 2))
-    cy = float(np.clip(cy + rng.normal(0, ch / 4), ch / 2, h - ch / 2))
+    cx = float(np.clip(cx + rng.normal(0, cw / 4), min(cw, w) / 2, w - min(cw, w) / 2))
+    cy = float(np.clip(cy + rng.normal(0, ch / 4), min(ch, h) / 2, h - min(ch, h) / 2))
     sx, sy = out_w / cw, out_h / ch
     M = np.array([[sx, 0.0, out_w / 2 - sx * cx], [0.0, sy, out_h / 2 - sy * cy]])
     if rng.random() < 0.5:
         M = np.array([[-1.0, 0.0, out_w - 1.0], [0.0, 1.0, 0.0]]) @ np.vstack([M, [0, 0, 1]])
-    interp = cv2.INTER_AREA if zoom < 1.5 else cv2.INTER_LINEAR
-    img = cv2.warpAffine(s.image, M, (out_w, out_h), flags=interp,
+    src: U8 = s.image
+    Mi = M
+    if sx < 1.0:
+        # shrinking: average first, as the runtime's INTER_AREA resize does (warpAffine has no
+        # area filter; its bilinear samples alias the sensor noise and fine texture into a
+        # rougher image than the network is ever shown at run time)
+        src = np.asarray(cv2.resize(s.image, (max(1, round(w * sx)), max(1, round(h * sy))),
+                                    interpolation=cv2.INTER_AREA), np.uint8)
+        Mi = M @ np.diag([w / src.shape[1], h / src.shape[0], 1.0])
+    img = cv2.warpAffine(src, Mi, (out_w, out_h), flags=cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_REFLECT)
+    # a crop larger than the image (zoomed out) shows its reflection, the mask's too
     mask = cv2.warpAffine(s.mask.astype(np.uint8), M, (out_w, out_h), flags=cv2.INTER_NEAREST,
-                          borderMode=cv2.BORDER_CONSTANT)
+                          borderMode=cv2.BORDER_REFLECT)
     x = img.astype(np.float32) * float(rng.uniform(*p.contrast))
     x += float(rng.uniform(-p.brightness, p.brightness))
     if rng.random() < p.blur_p:

@@ -9,11 +9,12 @@ interrupted export leaves either the old model or the new one, never half of one
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +32,10 @@ log = logging.getLogger(__name__)
 U8 = NDArray[np.uint8]
 
 
-def export_fp32(net: DeepLabLite, p: TrainParams, out: Path) -> None:
-    """Write the fp32 ONNX graph to ``out`` (atomically)."""
-    model = ProbDynamic(net.eval().cpu())
+def export_fp32(net: DeepLabLite, p: TrainParams, out: Path, levels: int = 1) -> None:
+    """Write the fp32 ONNX graph, the network over ``levels`` pyramid levels, to ``out``
+    (atomically)."""
+    model = ProbDynamic(net.eval().cpu(), levels)
     x = torch.zeros(1, 1, p.input_h, p.input_w)
     tmp = out.with_name(out.name + ".part")
     torch.onnx.export(model, (x,), str(tmp), input_names=["image"],
@@ -71,10 +73,24 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
         pre = Path(td) / "pre.onnx"
         quant_pre_process(str(fp32), str(pre), skip_symbolic_shape=True)
         tmp = out.with_name(out.name + ".part")
-        quantize_static(str(pre), str(tmp), _Calibration(calib),
-                        quant_format=QuantFormat.QDQ, per_channel=True, reduce_range=True,
-                        activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
+        with _quiet_root_logger():  # the quantiser logs each shared bias it copies, at INFO
+            quantize_static(str(pre), str(tmp), _Calibration(calib),
+                            quant_format=QuantFormat.QDQ, per_channel=True, reduce_range=True,
+                            activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
         os.replace(tmp, out)
+
+
+@contextlib.contextmanager
+def _quiet_root_logger() -> Iterator[None]:
+    """onnxruntime.quantization logs through the root logger (``logging.info``); the pyramid's
+    levels share their weights, and it announces every copy it makes of them."""
+    root = logging.getLogger()
+    level = root.level
+    root.setLevel(max(level, logging.WARNING))
+    try:
+        yield
+    finally:
+        root.setLevel(level)
 
 
 def session(path: Path, threads: int = 1) -> ort.InferenceSession:
@@ -127,8 +143,8 @@ def machine() -> str:
 
 
 def manifest(name: str, fp32: Path, int8: Path | None, p: TrainParams, threshold: float,
-             training: dict[str, Any], metrics: dict[str, Any], latency: dict[str, Any]
-             ) -> dict[str, Any]:
+             training: dict[str, Any], metrics: dict[str, Any], latency: dict[str, Any],
+             levels: int = 1) -> dict[str, Any]:
     """The manifest of docs/mask_model.md."""
     from edge import __version__
     from training_offline.workdir import file_sha256
@@ -145,7 +161,8 @@ def manifest(name: str, fp32: Path, int8: Path | None, p: TrainParams, threshold
         "files": files,
         "input": {"name": "image", "height": p.input_h, "width": p.input_w, "channels": 1,
                   "layout": "NCHW", "dtype": "float32"},
-        "output": {"name": "prob_dynamic", "classes": ["static", "dynamic"]},
+        "output": {"name": "prob_dynamic", "classes": ["static", "dynamic"],
+                   "pyramid_levels": levels},
         "normalisation": {"mean": p.mean, "std": p.std},
         "threshold": threshold,
         "training": training,

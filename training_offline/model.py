@@ -83,17 +83,46 @@ class DeepLabLite(nn.Module):
         return F.interpolate(self.classifier(y), size=size, mode="bilinear", align_corners=False)
 
 
+def pyramid_divisor(levels: int) -> int:
+    """What the input's height and width must be multiples of for ``levels`` pyramid levels
+    (the network needs multiples of 16 at the coarsest)."""
+    return 16 * 2 ** (levels - 1)
+
+
+def prob_dynamic(net: DeepLabLite, x: torch.Tensor, levels: int = 1) -> torch.Tensor:
+    """``(N,1,H,W)`` input -> ``(N,1,H,W)`` dynamic probability, the most of ``levels`` scales.
+
+    Level ``k`` runs the network on the input averaged down by ``2**k`` and upsamples its
+    probability back. A network learns an object at the sizes its training recording showed it
+    (a far object, zoomed up to a few times); an object closer to the camera is many times
+    larger, with a texture to match, and is found where the pyramid brings it back to those
+    sizes. ``softmax(logits)[:, 1]`` of two classes is ``sigmoid(logit_dynamic -
+    logit_static)``, computed as the latter (ONNX Runtime's channel softmax over the full-size
+    logits cost a third of the network's time: ``training_offline.rehead``)."""
+    if levels < 1:
+        raise ValueError(f"pyramid levels must be at least 1, got {levels}")
+    size = x.shape[2:]
+    best: torch.Tensor | None = None
+    for k in range(levels):
+        if k:
+            x = F.avg_pool2d(x, 2)
+        logits = net(x)
+        p = torch.sigmoid(logits[:, 1:2] - logits[:, 0:1])
+        if k:
+            p = F.interpolate(p, size=size, mode="bilinear", align_corners=False)
+        best = p if best is None else torch.maximum(best, p)
+    assert best is not None
+    return best
+
+
 class ProbDynamic(nn.Module):
-    """The exported graph: ``image (1,1,H,W) -> prob_dynamic (1,1,H,W)``.
+    """The exported graph: ``image (1,1,H,W) -> prob_dynamic (1,1,H,W)``, the network over
+    ``levels`` pyramid levels (:func:`prob_dynamic`)."""
 
-    ``softmax(logits)[:, 1]`` of two classes is ``sigmoid(logit_dynamic - logit_static)``; the
-    graph computes the latter: ONNX Runtime's channel softmax over the full-size logits took a
-    third of the network's CPU time (``training_offline.rehead``)."""
-
-    def __init__(self, net: DeepLabLite) -> None:
+    def __init__(self, net: DeepLabLite, levels: int = 1) -> None:
         super().__init__()
         self.net = net
+        self.levels = levels
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        logits = self.net(x)
-        return torch.sigmoid(logits[:, 1:2] - logits[:, 0:1])
+        return prob_dynamic(self.net, x, self.levels)

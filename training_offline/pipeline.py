@@ -100,6 +100,9 @@ class TrainerConfig:
     input_w: int = 320
     input_h: int = 192
     width: int = 16
+    #: the exported graph runs the network on the image and on it halved ``pyramid_levels - 1``
+    #: times, and keeps the most probable (model.prob_dynamic): objects closer than in training
+    pyramid_levels: int = 3
     seed: int = 0
 
     def as_dict(self) -> dict[str, Any]:

@@ -32,9 +32,10 @@ from training_offline.workdir import write_json
 log = logging.getLogger(__name__)
 
 
-def _parity(net: DeepLabLite, fp32: Path, images: list[np.ndarray], p: Any) -> float:
+def _parity(net: DeepLabLite, fp32: Path, images: list[np.ndarray], p: Any,
+            levels: int) -> float:
     """Largest absolute difference of the dynamic probability, ONNX fp32 vs PyTorch."""
-    a = infer(net, images, p)
+    a = infer(net, images, p, levels=levels)
     b = onnx_infer(session(fp32), images, p)
     return float(max(np.abs(x - y).max() for x, y in zip(a, b, strict=True)))
 
@@ -92,10 +93,10 @@ def publish_model(net: DeepLabLite, cfg: TrainerConfig, name: str, out: Path,
                   seconds: dict[str, float]) -> dict[str, Any]:
     p = train_params_of(cfg)
     fp32 = out
-    export_fp32(net, p, fp32)
+    export_fp32(net, p, fp32, cfg.pyramid_levels)
     frames = [im for r in results for im in all_frames(r)]
     sample = frames[:: max(1, len(frames) // 16)][:16]
-    parity = _parity(net, fp32, sample, p)
+    parity = _parity(net, fp32, sample, p, cfg.pyramid_levels)
     if parity > 1e-3:
         from edge.errors import EdgeError
 
@@ -116,11 +117,13 @@ def publish_model(net: DeepLabLite, cfg: TrainerConfig, name: str, out: Path,
                         "frames_sha256": _frames_sha(r.path), **r.summary}
                        for r in results],
         "command": " ".join(["edge-train", *argv[1:]]) if argv else "edge-train",
-        "architecture": f"DeepLabLite(width={cfg.width}) {cfg.input_w}x{cfg.input_h} grey",
+        "architecture": f"DeepLabLite(width={cfg.width}) {cfg.input_w}x{cfg.input_h} grey, "
+                        f"{cfg.pyramid_levels} pyramid level(s), max",
         "procedure": cfg.procedure, "seconds": {k: round(v, 1) for k, v in seconds.items()},
         "config": cfg.as_dict(), **{k: v for k, v in info.items() if k != "train_params"},
     }
-    man = manifest(name, fp32, int8, p, cfg.threshold, training, metrics, lat_info)
+    man = manifest(name, fp32, int8, p, cfg.threshold, training, metrics, lat_info,
+                   cfg.pyramid_levels)
     write_json(out.with_suffix(".json"), man)
     return man
 

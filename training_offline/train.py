@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 
 from training_offline.dataset import AugmentParams, Sample, augment, normalise, resize_input
-from training_offline.model import DeepLabLite
+from training_offline.model import DeepLabLite, prob_dynamic
 
 log = logging.getLogger(__name__)
 
@@ -97,9 +97,10 @@ def train_net(samples: Sequence[Sample], p: TrainParams, device: str = "cpu",
 
 
 @torch.no_grad()
-def infer(net: DeepLabLite, images: Sequence[U8], p: TrainParams, batch: int = 8
-          ) -> list[NDArray[np.float32]]:
-    """Dynamic probability of each full-size grey image (resized in, upsampled out)."""
+def infer(net: DeepLabLite, images: Sequence[U8], p: TrainParams, batch: int = 8,
+          levels: int = 1) -> list[NDArray[np.float32]]:
+    """Dynamic probability of each full-size grey image (resized in, upsampled out), the most
+    over ``levels`` pyramid levels (:func:`~training_offline.model.prob_dynamic`)."""
     import cv2
 
     net.eval()
@@ -108,7 +109,7 @@ def infer(net: DeepLabLite, images: Sequence[U8], p: TrainParams, batch: int = 8
         chunk = images[k:k + batch]
         small = np.stack([resize_input(im, p.input_w, p.input_h) for im in chunk])
         x = torch.from_numpy(normalise(small, p.mean, p.std))
-        prob = torch.softmax(net(x), dim=1)[:, 1].numpy()
+        prob = prob_dynamic(net, x, levels)[:, 0].numpy()
         for im, pr in zip(chunk, prob, strict=True):
             out.append(np.asarray(cv2.resize(pr, (im.shape[1], im.shape[0]),
                                               interpolation=cv2.INTER_LINEAR), np.float32))

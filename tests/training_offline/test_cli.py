@@ -95,3 +95,11 @@ def test_a_busy_work_folder_is_refused(tmp_path: Path, capsys: pytest.CaptureFix
     with WorkLock(work):
         assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--work", str(work)]) == 2
     _one_error_line(capsys, "another edge-train is using this work folder")
+
+
+@pytest.mark.parametrize("levels, needle", [("0", "at least 1"), ("4", "multiple of 128")])
+def test_bad_pyramid_levels(tmp_path: Path, capsys: pytest.CaptureFixture[str], levels: str,
+                            needle: str) -> None:
+    assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--pyramid-levels", levels,
+                 "--work", str(tmp_path / "w")]) == 2
+    _one_error_line(capsys, "--pyramid-levels", needle)

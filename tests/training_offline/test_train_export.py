@@ -66,6 +66,32 @@ def test_augment_keeps_image_and_mask_aligned() -> None:
             assert img[m > 0].mean() > img[m == 0].mean() + 40
 
 
+def test_zoomed_out_crops_keep_image_and_mask_aligned() -> None:
+    s = _disc_frames(1, 3)[0]
+    rng = np.random.default_rng(1)
+    out = AugmentParams(max_noise=0.0, brightness=0.0, contrast=(1.0, 1.0), blur_p=0.0,
+                        zoom_fraction=0.0, zoom_out_fraction=1.0, min_zoom=0.3)
+    for _ in range(20):
+        img, m = augment(s, 96, 64, rng, out)
+        if m.any() and (~m.astype(bool)).any():
+            assert img[m > 0].mean() > img[m == 0].mean() + 40
+
+
+def test_shrinking_crops_are_averaged_like_the_runtimes_resize() -> None:
+    """A crop shrunk 4.7x is the area average of its pixels (what the runtime's INTER_AREA
+    resize gives the network), not bilinear samples that keep the sensor noise."""
+    import cv2
+
+    noise = np.random.default_rng(0).integers(0, 256, (480, 752)).astype(np.uint8)
+    s = Sample(noise, np.zeros(noise.shape, bool))
+    whole = AugmentParams(max_noise=0.0, brightness=0.0, contrast=(1.0, 1.0), blur_p=0.0,
+                          zoom_out_fraction=1.0, min_zoom=0.999, aspect_range=(752 / 480,) * 2)
+    img, _ = augment(s, 160, 96, np.random.default_rng(0), whole)  # the whole image
+    area = cv2.resize(noise, (160, 96), interpolation=cv2.INTER_AREA)
+    assert abs(float(img.std()) - float(area.std())) < 0.1 * float(area.std())
+    assert img.std() < 0.5 * noise.std()
+
+
 def test_the_network_learns_the_task(trained: tuple[object, Path, Path]) -> None:
     net, _, _ = trained
     test = _disc_frames(6, 99)
@@ -103,3 +129,66 @@ def test_manifest_follows_the_contract(trained: tuple[object, Path, Path]) -> No
                             "layout": "NCHW", "dtype": "float32"}
     assert man["output"]["name"] == "prob_dynamic"
     json.dumps(man)
+
+
+# -- the pyramid: an object closer (so larger, its texture too) than any training frame ------
+def _stripes_scene(seed: int, zoom: float = 1.0, h: int = 96, w: int = 160) -> Sample:
+    """A disc of fine diagonal stripes (dynamic) on a texture of blocks of every size (static,
+    alike at any scale); ``zoom`` > 1: the same kind of scene ``zoom`` times closer."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    sh, sw = round(h / zoom), round(w / zoom)
+    bg = np.mean([textured(sh, sw, seed + c, c).astype(np.float32) for c in (2, 4, 8, 16)], 0)
+    bg = (bg - bg.mean()) * 2.0 + 128
+    yy, xx = np.mgrid[0:sh, 0:sw]
+    stripes = np.where(((xx + yy) // 2) % 2 == 0, 60.0, 196.0)
+    cx, cy = rng.uniform(0.3, 0.7) * sw, rng.uniform(0.3, 0.7) * sh
+    r = rng.uniform(0.1, 0.16) * sw
+    m = (xx - cx) ** 2 + (yy - cy) ** 2 < r * r
+    img = np.clip(np.where(m, stripes, bg), 0, 255).astype(np.uint8)
+    if zoom != 1.0:
+        img = cv2.resize(img, (w, h), interpolation=cv2.INTER_NEAREST)
+        m = cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+    return Sample(img, m)
+
+
+@pytest.fixture(scope="module")
+def stripes_net() -> object:
+    # never zoomed while training: the net knows the stripes at one scale only
+    return train_net([_stripes_scene(k) for k in range(24)], P,
+                     aug=AugmentParams(max_zoom=1.0, zoom_out_fraction=0.0, max_noise=2.0,
+                                       blur_p=0.0))
+
+
+def test_the_pyramid_finds_an_object_closer_than_in_training(stripes_net: object,
+                                                              tmp_path: Path) -> None:
+    close = [_stripes_scene(100 + k, zoom=2.7) for k in range(6)]
+    images = [s.image for s in close]
+
+    def iou_at(levels: int) -> float:
+        probs = infer(stripes_net, images, P, levels=levels)  # type: ignore[arg-type]
+        return float(np.mean([_iou(p > 0.5, s.mask) for p, s in zip(probs, close, strict=True)]))
+
+    one, two = iou_at(1), iou_at(2)
+    assert one < 0.3, one  # 2.7x the stripes' period: not what the net learnt
+    assert two > 0.55, two  # halved, they are again
+    # the exported graph computes the same pyramid
+    fp32 = tmp_path / "pyr.onnx"
+    export_fp32(stripes_net, P, fp32, levels=2)  # type: ignore[arg-type]
+    torch_p = infer(stripes_net, images, P, levels=2)  # type: ignore[arg-type]
+    onnx_p = onnx_infer(session(fp32), images, P)
+    assert max(float(np.abs(a - b).max()) for a, b in zip(torch_p, onnx_p, strict=True)) < 1e-4
+
+
+def test_pyramid_levels_need_an_input_that_halves() -> None:
+    import torch
+
+    from training_offline.model import DeepLabLite, prob_dynamic, pyramid_divisor
+
+    assert pyramid_divisor(1) == 16 and pyramid_divisor(3) == 64
+    net = DeepLabLite(8).eval()
+    x = torch.zeros(1, 1, 192, 320)
+    assert prob_dynamic(net, x, 3).shape == (1, 1, 192, 320)
+    with pytest.raises(ValueError):
+        prob_dynamic(net, x, 0)
