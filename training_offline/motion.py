@@ -17,8 +17,8 @@ themselves: corners spread evenly over the image (one per ``spacing`` px,
 :func:`cv2.goodFeaturesToTrack`), tracked by Lucas–Kanade, a fundamental matrix and a homography
 by RANSAC — a compact object holds a few of those corners, the background the rest. The SLAM's
 poses are the fallback when too few corners track. This model labels the harvested points (the
-windows step); the refine step's dense check over short gaps keeps the SLAM's poses (see
-``refine.py``).
+windows step); the refine step's dense check tries both the SLAM's poses and the fitted model
+(:func:`dense_candidates`).
 """
 
 from __future__ import annotations
@@ -144,6 +144,22 @@ def fit_geometry(img_a: U8, img_b: U8) -> PairGeometry | None:
     return PairGeometry(np.asarray(Hm, np.float64), np.asarray(Fm, np.float64))
 
 
+def dense_candidates(K: F64, T_world_a: F64, T_world_b: F64, img_a: U8, img_b: U8,
+                     static_xy: NDArray[np.floating]) -> list[PairGeometry]:
+    """The static-world models the refine step's dense check tries for a → b: the SLAM's
+    poses (:func:`choose_model`) first, then the model fitted to the image's corners when the
+    fit succeeds. Neither is right everywhere. Over the step's short gaps a free F let a car
+    moving along its epipolar lines pass (a raw EuRoC twin of easy_car: propagated IoU 0.19
+    with the fitted model, 0.78 with the poses); a monocular SLAM that followed a corner-rich
+    robot made the background move and the robot stand still under its poses (every refined
+    mask off the robot, no anchor). The refine step keeps, per frame, the model whose moving
+    blob holds more of the motion-verified SLAM outliers."""
+    slam = choose_model(PairGeometry.from_poses(K, T_world_a, T_world_b), img_a, img_b,
+                        static_xy)
+    fitted = fit_geometry(img_a, img_b)
+    return [slam] if fitted is None else [slam, fitted]
+
+
 def static_world(K: F64, T_world_a: F64, T_world_b: F64, img_a: U8, img_b: U8,
                  static_xy: NDArray[np.floating]) -> PairGeometry:
     """The model a static point's motion a → b follows: fitted to the images
@@ -179,14 +195,14 @@ def _dis() -> Any:
     return d
 
 
-def dense_motion(geom: PairGeometry, img_a: U8, img_b: U8, fb_max: float = 0.7,
-                 texture_quantile: float = 0.5, offset: tuple[int, int] = (0, 0)
-                 ) -> tuple[F64, NDArray[np.bool_]]:
-    """Per-pixel residual map (px, ``(h, w)``) of frame ``a`` and its reliability: the dense
-    flow is consistent forward–backward within ``fb_max`` px and the pixel has texture (the
-    structure tensor's smaller eigenvalue above its ``texture_quantile`` over the image: flat
-    regions give flow that only the regulariser made). ``img_a``/``img_b`` may be the same
-    crop of two frames, its top-left corner at ``offset`` in the full image."""
+def dense_flow(img_a: U8, img_b: U8, fb_max: float = 0.7, texture_quantile: float = 0.5,
+               offset: tuple[int, int] = (0, 0)) -> tuple[F64, F64, NDArray[np.bool_]]:
+    """Dense flow a → b as point pairs: ``xa``, ``xb`` (``(h*w, 2)`` px, full-image
+    coordinates) and their reliability (``(h, w)``): consistent forward–backward within
+    ``fb_max`` px, and the pixel has texture (the structure tensor's smaller eigenvalue above
+    its ``texture_quantile`` over the image: flat regions give flow that only the regulariser
+    made). ``img_a``/``img_b`` may be the same crop of two frames, its top-left corner at
+    ``offset`` in the full image."""
     h, w = img_a.shape
     f = _dis().calc(img_a, img_b, None)
     fb = _dis().calc(img_b, img_a, None)
@@ -201,8 +217,16 @@ def dense_motion(geom: PairGeometry, img_a: U8, img_b: U8, fb_max: float = 0.7,
     o = np.array(offset, np.float64)
     xa = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64) + o
     xb = np.stack([mx.ravel(), my.ravel()], 1).astype(np.float64) + o
-    res = geom.residual(xa, xb).reshape(h, w)
-    return res, reliable
+    return xa, xb, reliable
+
+
+def dense_motion(geom: PairGeometry, img_a: U8, img_b: U8, fb_max: float = 0.7,
+                 texture_quantile: float = 0.5, offset: tuple[int, int] = (0, 0)
+                 ) -> tuple[F64, NDArray[np.bool_]]:
+    """Per-pixel residual map (px, ``(h, w)``) of frame ``a`` under ``geom`` and its
+    reliability (:func:`dense_flow`)."""
+    xa, xb, reliable = dense_flow(img_a, img_b, fb_max, texture_quantile, offset)
+    return geom.residual(xa, xb).reshape(reliable.shape), reliable
 
 
 def flow(img_a: U8, img_b: U8) -> NDArray[np.float32]:

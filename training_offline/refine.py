@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from training_offline import parallel
 from training_offline.harvest import Harvest
-from training_offline.motion import PairGeometry, choose_model, dense_motion
+from training_offline.motion import dense_candidates, dense_flow
 
 U8 = NDArray[np.uint8]
 BoolMap = NDArray[np.bool_]
@@ -161,7 +161,10 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
     """The moving blob in the ROI of frame position ``i`` (full-image bool map): pixels that
     move in most measured pairs, cleaned, and of its connected parts the one holding most
     ``seeds`` (``(m, 2)`` pixels of moving SLAM points; the largest part without seeds).
-    None when no pair could be measured."""
+    Motion is measured against each static-world model of
+    :func:`~training_offline.motion.dense_candidates` (the SLAM's poses, the model fitted to
+    the image); the blob holding more seeds wins, the poses' on a tie. None when no pair could
+    be measured."""
     n = len(h)
     tracked = h.tracked()
     thr = p.motion_px_1280 * max(h.width / 1280.0, 0.5)
@@ -169,9 +172,10 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
     x0, y0, x1, y1 = roi
     cx0, cy0 = max(0, x0 - pad), max(0, y0 - pad)
     cx1, cy1 = min(h.width, x1 + pad), min(h.height, y1 + pad)
-    votes = np.zeros((cy1 - cy0, cx1 - cx0), np.int32)
-    seen = np.zeros_like(votes)
-    rsum = np.zeros(votes.shape, np.float64)
+    shape = (cy1 - cy0, cx1 - cx0)
+    votes = [np.zeros(shape, np.int32), np.zeros(shape, np.int32)]
+    rsum = [np.zeros(shape, np.float64), np.zeros(shape, np.float64)]
+    seen = np.zeros(shape, np.int32)
     pairs = 0
     gap = frames_at(rate_hz, p.gap_at_30hz)
     for d in (gap, 2 * gap, -gap, -2 * gap):
@@ -180,57 +184,75 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
             continue
         a, b = images(i), images(j)
         xy, inl = h.points(i)
-        # the SLAM's poses, not the image-fitted model of the windows' point check: over these
-        # short gaps a fitted F let a car moving along its epipolar lines pass (raw EuRoC twin
-        # of easy_car: propagated IoU 0.19 against 0.78); the moving outliers that pick the
-        # blob (``seeds``) were found with the fitted model
-        geom = choose_model(PairGeometry.from_poses(h.K, h.T_world_cam[i], h.T_world_cam[j]),
-                            a, b, xy[inl])
-        res, ok = dense_motion(geom, np.ascontiguousarray(a[cy0:cy1, cx0:cx1]),
-                               np.ascontiguousarray(b[cy0:cy1, cx0:cx1]),
-                               texture_quantile=p.texture_quantile, offset=(cx0, cy0))
-        votes += (ok & (res > thr)).astype(np.int32)
+        models = dense_candidates(h.K, h.T_world_cam[i], h.T_world_cam[j], a, b, xy[inl])
+        xa, xb, ok = dense_flow(np.ascontiguousarray(a[cy0:cy1, cx0:cx1]),
+                                np.ascontiguousarray(b[cy0:cy1, cx0:cx1]),
+                                texture_quantile=p.texture_quantile, offset=(cx0, cy0))
         seen += ok.astype(np.int32)
-        rsum += np.where(ok, res, 0.0)
+        for k in range(2):
+            res = models[min(k, len(models) - 1)].residual(xa, xb).reshape(shape)
+            votes[k] += (ok & (res > thr)).astype(np.int32)
+            rsum[k] += np.where(ok, res, 0.0)
         pairs += 1
     if pairs == 0:
         return None
+    best, best_seeds = None, -1
+    for k in range(2):
+        blob, on = _moving_blob(votes[k], seen, rsum[k], (x0 - cx0, y0 - cy0, x1 - cx0,
+                                                           y1 - cy0), (cx0, cy0), seeds, h.width,
+                                p.tighten)
+        if on > best_seeds:
+            best, best_seeds = blob, on
+    core = np.zeros((h.height, h.width), bool)
+    if best is not None:
+        core[cy0:cy1, cx0:cx1] = best
+    return core
+
+
+def _moving_blob(votes: NDArray[np.int32], seen: NDArray[np.int32], rsum: NDArray[np.float64],
+                 roi: tuple[int, int, int, int], offset: tuple[int, int],
+                 seeds: NDArray[np.floating] | None, width: int, tighten: float
+                 ) -> tuple[BoolMap | None, int]:
+    """Of the crop's pixels moving in (nearly) every pair, inside ``roi`` (crop coordinates),
+    cleaned, the connected part with most ``seeds`` (full-image pixels; ``offset``: the crop's
+    corner), tightened; and the number of seeds near it. ``(None, 0)``: nothing moves."""
     # moving in (nearly) every pair, forward and backward: a pair alone also flags the
     # background the object is about to cover or has just uncovered
     sub = (votes * 4 >= 3 * np.maximum(seen, 1)) & (votes > 0)
-    sub[: y0 - cy0] = False
-    sub[y1 - cy0:] = False
-    sub[:, : x0 - cx0] = False
-    sub[:, x1 - cx0:] = False
-    k = max(3, round(5 * h.width / 1280) | 1)
+    x0, y0, x1, y1 = roi
+    sub[:y0] = False
+    sub[y1:] = False
+    sub[:, :x0] = False
+    sub[:, x1:] = False
+    k = max(3, round(5 * width / 1280) | 1)
     ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
     sub8 = cv2.morphologyEx(sub.astype(np.uint8), cv2.MORPH_CLOSE, ker)
     sub8 = cv2.morphologyEx(sub8, cv2.MORPH_OPEN, ker)
-    core = np.zeros((h.height, h.width), bool)
     n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(sub8, connectivity=8)
     if n_lab <= 1:
-        return core
+        return None, 0
     score = stats[1:, cv2.CC_STAT_AREA].astype(np.float64) * 1e-6
+    hits = np.zeros(n_lab - 1, np.int64)
     if seeds is not None and seeds.shape[0]:
         near = cv2.dilate(lab.astype(np.float32), ker, iterations=2).astype(np.int32)
-        sx = np.clip(np.rint(seeds[:, 0]).astype(int) - cx0, 0, lab.shape[1] - 1)
-        sy = np.clip(np.rint(seeds[:, 1]).astype(int) - cy0, 0, lab.shape[0] - 1)
+        sx = np.clip(np.rint(seeds[:, 0]).astype(int) - offset[0], 0, lab.shape[1] - 1)
+        sy = np.clip(np.rint(seeds[:, 1]).astype(int) - offset[1], 0, lab.shape[0] - 1)
         got = near[sy, sx]
-        score += np.bincount(got[got > 0], minlength=n_lab)[1:]
-    best = 1 + int(np.argmax(score))
-    blob = lab == best
+        hits = np.bincount(got[got > 0], minlength=n_lab)[1:]
+        score += hits
+    best = int(np.argmax(score))
+    blob = lab == best + 1
     # dense flow bleeds across the object's outline: its residual fades from the object's
     # value to zero over several pixels; keep the part moving at least `tighten` x as much as
     # the blob's median (pixels with no reliable measure keep the blob's verdict)
     mean_res = rsum / np.maximum(seen, 1)
     measured = blob & (seen > 0)
-    if p.tighten > 0 and measured.sum() > 10:
-        level = p.tighten * float(np.median(mean_res[measured]))
+    if tighten > 0 and measured.sum() > 10:
+        level = tighten * float(np.median(mean_res[measured]))
         tight = blob & ((mean_res >= level) | (seen == 0))
         tight8 = cv2.morphologyEx(tight.astype(np.uint8), cv2.MORPH_CLOSE, ker)
         blob = keep_touching(tight8 > 0, blob & (mean_res >= level)) & blob
-    core[cy0:cy1, cx0:cx1] = blob
-    return core
+    return blob, int(hits[best])
 
 
 #: GrabCut's cost grows with the crop's pixels (a close object at 1280x720 took seconds per

@@ -8,7 +8,12 @@ import pytest
 from edge.transforms import so3_exp
 from tests.training_offline.synthetic import H, K, W, moving_square_video
 from training_offline.harvest import Harvest
-from training_offline.motion import PairGeometry, dense_motion, point_motion, static_world
+from training_offline.motion import (
+    PairGeometry,
+    dense_motion,
+    point_motion,
+    static_world,
+)
 from training_offline.propagate import (
     PropagateParams,
     propagate,
@@ -137,6 +142,39 @@ def test_refine_segments_the_moving_object_and_propagation_reaches_every_frame()
                            sources=3)
     assert len(voted) == len(frames)
     assert np.mean([_iou(voted[i], masks[i]) for i in range(len(frames))]) > 0.8
+
+
+def test_refine_finds_the_object_a_fooled_slam_followed() -> None:
+    """The monocular SLAM followed the square once it moved: under its poses the square stands
+    still and the background moves. The refine step also measures motion against the model
+    fitted to the image and keeps the blob that holds the moving outliers: the square."""
+    speed, onset = 2.5, 12
+    frames, masks = moving_square_video(n=24, onset=onset, speed=speed)
+    n = len(frames)
+    T = np.tile(np.eye(4), (n, 1, 1))
+    rng = np.random.default_rng(0)
+    xy, inlier, moving, offsets = [], [], [], [0]
+    for i in range(n):
+        shift = speed * max(0, i - onset)
+        T[i, :3, :3] = so3_exp(np.array([0.0, -np.arctan(shift / K[0, 0]), 0.0]))
+        sq = np.c_[rng.uniform(305, 355, 6) + shift, rng.uniform(155, 205, 6)]
+        bg = np.c_[rng.uniform(20, W - 20, 30), rng.uniform(20, H - 20, 30)]
+        bg = bg[~masks[i][bg[:, 1].astype(int), bg[:, 0].astype(int)]]
+        xy += [sq, bg]
+        inlier += [np.zeros(len(sq), bool), np.ones(len(bg), bool)]
+        moving += [np.full(len(sq), i > onset), np.zeros(len(bg), bool)]
+        offsets.append(offsets[-1] + len(sq) + len(bg))
+    hv = Harvest(frame_index=np.arange(n), t_ns=np.arange(n), map_id=np.zeros(n, np.int64),
+                 T_world_cam=T, offsets=np.array(offsets, np.int64),
+                 xy=np.vstack(xy).astype(np.float32), inlier=np.concatenate(inlier), K=K,
+                 width=W, height=H, runs=1, min_runs=1)
+    ev = Event({17: (240, 100, 440, 260)}, {17: 5})
+    refine_event(hv, frames.__getitem__, ev, rate_hz=20.0,
+                 p=RefineParams(max_frames_per_event=3), moving=np.concatenate(moving))
+    assert ev.masks, "no moving blob found"
+    for i, m in ev.masks.items():
+        assert _iou(m, masks[i]) > 0.6, (i, _iou(m, masks[i]))
+        assert ev.evidence[i] > 0
 
 
 def test_refine_finds_nothing_where_nothing_moves() -> None:
