@@ -176,7 +176,7 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
     votes = [np.zeros(shape, np.int32), np.zeros(shape, np.int32)]
     rsum = [np.zeros(shape, np.float64), np.zeros(shape, np.float64)]
     seen = np.zeros(shape, np.int32)
-    pairs = 0
+    pairs = fitted_pairs = 0
     gap = frames_at(rate_hz, p.gap_at_30hz)
     for d in (gap, 2 * gap, -gap, -2 * gap):
         j = i + d
@@ -189,15 +189,17 @@ def motion_core(h: Harvest, images: Callable[[int], U8], i: int,
                                 np.ascontiguousarray(b[cy0:cy1, cx0:cx1]),
                                 texture_quantile=p.texture_quantile, offset=(cx0, cy0))
         seen += ok.astype(np.int32)
-        for k in range(2):
-            res = models[min(k, len(models) - 1)].residual(xa, xb).reshape(shape)
-            votes[k] += (ok & (res > thr)).astype(np.int32)
-            rsum[k] += np.where(ok, res, 0.0)
+        fitted_pairs += len(models) > 1
+        res = [g.residual(xa, xb).reshape(shape) for g in models]
+        for k in range(2):  # a pair without a fitted model counts the poses' residual twice
+            r = res[min(k, len(res) - 1)]
+            votes[k] += (ok & (r > thr)).astype(np.int32)
+            rsum[k] += np.where(ok, r, 0.0)
         pairs += 1
     if pairs == 0:
         return None
     best, best_seeds = None, -1
-    for k in range(2):
+    for k in range(2 if fitted_pairs else 1):  # no fit anywhere: the poses' votes only
         blob, on = _moving_blob(votes[k], seen, rsum[k], (x0 - cx0, y0 - cy0, x1 - cx0,
                                                            y1 - cy0), (cx0, cy0), seeds, h.width,
                                 p.tighten)
