@@ -56,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the exported network also runs on the image halved N-1 times and "
                         "keeps the most probable: objects closer, so larger, than in the "
                         "training recordings are found (default 3: up to 4x; 1: off)")
+    p.add_argument("--distractors", type=float, default=0.0, metavar="P",
+                   help="paste procedural static shapes into this share of the training crops "
+                        "(0..1; default 0): fewer false positives on static things the "
+                        "recordings never showed, less recall on unseen views of the objects")
     p.add_argument("--no-int8", action="store_true", help="skip the int8 model")
     p.add_argument("--evaluate", type=Path, nargs="*", default=[], metavar="REC",
                    help="recordings with ground-truth masks the network never saw, measured "
@@ -138,9 +142,12 @@ def run(args: argparse.Namespace) -> int:
     check_recordings(args.evaluate)
     if args.runs < 1:
         raise InputError(None, f"--runs must be at least 1, got {args.runs}")
+    if not 0.0 <= args.distractors <= 1.0:
+        raise InputError(None, f"--distractors must be a share from 0 to 1, got "
+                               f"{args.distractors}")
     cfg = TrainerConfig(runs=args.runs, jobs=args.jobs, procedure=args.procedure,
                         device=args.device, int8=not args.no_int8,
-                        pyramid_levels=args.pyramid_levels)
+                        pyramid_levels=args.pyramid_levels, distractors=args.distractors)
     check_pyramid(cfg.pyramid_levels, cfg.input_w, cfg.input_h)
     if args.steps is not None:
         cfg = dataclasses.replace(cfg, steps_final=max(1, args.steps))

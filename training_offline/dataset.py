@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from training_offline.distractors import DistractorParams, paste
+
 U8 = NDArray[np.uint8]
 BoolMap = NDArray[np.bool_]
 
@@ -31,6 +33,9 @@ class AugmentParams:
     #: what the coarse pyramid levels of the exported graph show the network
     zoom_out_fraction: float = 0.3
     min_zoom: float = 0.25
+    #: procedural static things pasted into the crops (:mod:`training_offline.distractors`);
+    #: None: none
+    distractors: DistractorParams | None = None
 
 
 @dataclass(frozen=True)
@@ -77,20 +82,25 @@ def augment(s: Sample, out_w: int, out_h: int, rng: np.random.Generator,
     M = np.array([[sx, 0.0, out_w / 2 - sx * cx], [0.0, sy, out_h / 2 - sy * cy]])
     if rng.random() < 0.5:
         M = np.array([[-1.0, 0.0, out_w - 1.0], [0.0, 1.0, 0.0]]) @ np.vstack([M, [0, 0, 1]])
-    src: U8 = s.image
+    src: NDArray[np.float32] = np.dstack([s.image.astype(np.float32),
+                                          s.mask.astype(np.float32)])
     Mi = M
     if sx < 1.0:
         # shrinking: average first, as the runtime's INTER_AREA resize does (warpAffine has no
         # area filter; its bilinear samples alias the sensor noise and fine texture into a
         # rougher image than the network is ever shown at run time)
-        src = np.asarray(cv2.resize(s.image, (max(1, round(w * sx)), max(1, round(h * sy))),
-                                    interpolation=cv2.INTER_AREA), np.uint8)
+        src = np.asarray(cv2.resize(src, (max(1, round(w * sx)), max(1, round(h * sy))),
+                                    interpolation=cv2.INTER_AREA), np.float32)
         Mi = M @ np.diag([w / src.shape[1], h / src.shape[0], 1.0])
-    img = cv2.warpAffine(src, Mi, (out_w, out_h), flags=cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REFLECT)
-    # a crop larger than the image (zoomed out) shows its reflection, the mask's too
-    mask = cv2.warpAffine(s.mask.astype(np.uint8), M, (out_w, out_h), flags=cv2.INTER_NEAREST,
+    # image and mask resampled alike (the mask's edge where its average crosses one half); a crop
+    # larger than the image (zoomed out) shows its reflection, the mask's too
+    both = cv2.warpAffine(src, Mi, (out_w, out_h), flags=cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_REFLECT)
+    img = np.clip(np.round(both[..., 0]), 0, 255).astype(np.uint8)
+    mask = (both[..., 1] > 0.5).astype(np.uint8)
+    if p.distractors is not None and rng.random() < p.distractors.p:
+        img, mask = paste(np.asarray(img, np.uint8), np.asarray(mask, np.uint8), rng,
+                          p.distractors, (s.image, s.mask))
     x = img.astype(np.float32) * float(rng.uniform(*p.contrast))
     x += float(rng.uniform(-p.brightness, p.brightness))
     if rng.random() < p.blur_p:

@@ -22,7 +22,8 @@ import torch
 from numpy.typing import NDArray
 
 from training_offline import masks_io
-from training_offline.dataset import Sample
+from training_offline.dataset import AugmentParams, Sample
+from training_offline.distractors import DistractorParams
 from training_offline.model import DeepLabLite
 from training_offline.pipeline import (
     BoolMap,
@@ -39,6 +40,11 @@ from training_offline.workdir import StepDir, code_key, stable_key
 def train_params(cfg: TrainerConfig, steps: int, seed_offset: int = 0) -> TrainParams:
     return TrainParams(input_w=cfg.input_w, input_h=cfg.input_h, width=cfg.width, steps=steps,
                        seed=cfg.seed + seed_offset)
+
+
+def augment_params(cfg: TrainerConfig) -> AugmentParams:
+    return AugmentParams(distractors=DistractorParams(p=cfg.distractors)
+                         if cfg.distractors > 0 else None)
 
 
 def _save_net(net: DeepLabLite, path: Path) -> None:
@@ -59,8 +65,10 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
     params = {"procedure": cfg.procedure, "masks": mask_keys, "device": cfg.device,
               "steps_per_object": cfg.steps_per_object, "steps_final": cfg.steps_final,
               "net": [cfg.input_w, cfg.input_h, cfg.width, cfg.seed],
+              "distractors": cfg.distractors,
               "code": code_key("training_offline.train", "training_offline.model",
-                               "training_offline.dataset", "training_offline.fit")}
+                               "training_offline.dataset", "training_offline.distractors",
+                               "training_offline.fit")}
     step = StepDir(work / "train", cfg.procedure, stable_key("train", params), params)
     final_path = step.path / "final.pt"
     if step.done():
@@ -68,6 +76,7 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
     out = step.start()
     t0 = time.perf_counter()
     labels: list[dict[int, BoolMap]] = [dict(r.masks) for r in results]
+    aug = augment_params(cfg)
     info: dict[str, Any] = {"procedure": cfg.procedure}
     if cfg.procedure == "superimpose" and len(results) > 1:
         frames = [all_frames(r) for r in results]
@@ -79,7 +88,7 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
             def tick(s: int, _loss: float, n: str = r.name, t: int = p.steps) -> None:
                 progress(f"train {n}", "", s + 1, t)
 
-            net = train_net(samples_of(r, r.masks), p, cfg.device, on_step=tick)
+            net = train_net(samples_of(r, r.masks), p, cfg.device, aug=aug, on_step=tick)
             _save_net(net, out / f"object_{r.name}.pt")
             for j, imgs in enumerate(frames):
                 probs = infer(net, imgs, p)
@@ -97,7 +106,7 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
     for r, lab in zip(results, labels, strict=True):
         samples.extend(samples_of(r, lab))
     p = train_params(cfg, cfg.steps_final)
-    net = train_net(samples, p, cfg.device,
+    net = train_net(samples, p, cfg.device, aug=aug,
                     on_step=lambda s, _l: progress("train final", "", s + 1, p.steps))
     _save_net(net, final_path)
     info.update({"seconds": round(time.perf_counter() - t0, 1), "samples": len(samples),

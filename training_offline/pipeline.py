@@ -103,6 +103,10 @@ class TrainerConfig:
     #: the exported graph runs the network on the image and on it halved ``pyramid_levels - 1``
     #: times, and keeps the most probable (model.prob_dynamic): objects closer than in training
     pyramid_levels: int = 3
+    #: share of the training crops given pasted static distractors (training_offline.
+    #: distractors; 0: none). Fewer false positives on unfamiliar static things, at a cost in
+    #: recall on unseen views of the objects (BENCHMARKS.md): off by default
+    distractors: float = 0.0
     seed: int = 0
 
     def as_dict(self) -> dict[str, Any]:

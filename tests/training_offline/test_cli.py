@@ -103,3 +103,11 @@ def test_bad_pyramid_levels(tmp_path: Path, capsys: pytest.CaptureFixture[str], 
     assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--pyramid-levels", levels,
                  "--work", str(tmp_path / "w")]) == 2
     _one_error_line(capsys, "--pyramid-levels", needle)
+
+
+@pytest.mark.parametrize("share", ["-0.1", "1.5"])
+def test_bad_distractor_share(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                              share: str) -> None:
+    assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--distractors", share,
+                 "--work", str(tmp_path / "w")]) == 2
+    _one_error_line(capsys, "--distractors", "from 0 to 1")

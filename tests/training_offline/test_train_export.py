@@ -163,7 +163,7 @@ def stripes_net() -> object:
 
 def test_the_pyramid_finds_an_object_closer_than_in_training(stripes_net: object,
                                                               tmp_path: Path) -> None:
-    close = [_stripes_scene(100 + k, zoom=2.7) for k in range(6)]
+    close = [_stripes_scene(100 + k, zoom=3.5) for k in range(6)]
     images = [s.image for s in close]
 
     def iou_at(levels: int) -> float:
@@ -171,7 +171,7 @@ def test_the_pyramid_finds_an_object_closer_than_in_training(stripes_net: object
         return float(np.mean([_iou(p > 0.5, s.mask) for p, s in zip(probs, close, strict=True)]))
 
     one, two = iou_at(1), iou_at(2)
-    assert one < 0.3, one  # 2.7x the stripes' period: not what the net learnt
+    assert one < 0.3, one  # 3.5x the stripes' period: not what the net learnt
     assert two > 0.55, two  # halved, they are again
     # the exported graph computes the same pyramid
     fp32 = tmp_path / "pyr.onnx"
