@@ -52,7 +52,7 @@ def resize_input(image: U8, width: int, height: int) -> U8:
 def normalise(images: NDArray[np.uint8], mean: float, std: float) -> NDArray[np.float32]:
     """``(n, h, w)`` uint8 -> ``(n, 1, h, w)`` float32 ``(x / 255 - mean) / std``."""
     x = images.astype(np.float32) / 255.0
-    return ((x - mean) / std)[:, None]
+    return np.asarray(((x - mean) / std)[:, None], np.float32)
 
 
 def augment(s: Sample, out_w: int, out_h: int, rng: np.random.Generator,

@@ -93,7 +93,7 @@ def spread_over_grid_groups(
     first = np.ones(n, dtype=bool)
     first[1:] = cell_sorted[1:] != cell_sorted[:-1]
     start = np.flatnonzero(first)
-    counts = np.diff(np.append(start, n))
+    counts: NDArray[np.intp] = np.diff(np.append(start, n)).astype(np.intp)
     rank = np.empty(n, dtype=np.int64)
     rank[by_cell] = np.arange(n) - np.repeat(start, counts)
     rank_span = int(rank.max()) + 1
