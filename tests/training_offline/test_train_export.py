@@ -77,6 +77,23 @@ def test_zoomed_out_crops_keep_image_and_mask_aligned() -> None:
             assert img[m > 0].mean() > img[m == 0].mean() + 40
 
 
+def test_mask_edge_lies_where_the_images_edge_does() -> None:
+    """An object whose image is 255 inside its mask and 0 outside: after any crop, zoom or
+    flip, the crop's mask is its image thresholded at one half (both resampled alike; a
+    nearest-neighbour mask against a bilinear image disagrees along every edge)."""
+    yy, xx = np.mgrid[0:192, 0:320]
+    m = (xx - 157.3) ** 2 / 60.0 ** 2 + (yy - 93.7) ** 2 / 41.0 ** 2 < 1.0
+    s = Sample(np.where(m, 255, 0).astype(np.uint8), m)
+    rng = np.random.default_rng(5)
+    plain = dict(max_noise=0.0, brightness=0.0, contrast=(1.0, 1.0), blur_p=0.0)
+    for params in (AugmentParams(**plain), AugmentParams(**plain, zoom_out_fraction=1.0)):
+        for _ in range(20):
+            img, mask = augment(s, 96, 64, rng, params)
+            disagree = (img > 127) != (mask > 0)
+            # only ties may differ: pixels that are half object, half background
+            assert np.all(np.abs(img[disagree].astype(int) - 127.5) <= 1), img[disagree]
+
+
 def test_shrinking_crops_are_averaged_like_the_runtimes_resize() -> None:
     """A crop shrunk 4.7x is the area average of its pixels (what the runtime's INTER_AREA
     resize gives the network), not bilinear samples that keep the sensor noise."""
