@@ -91,11 +91,7 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
             net = train_net(samples_of(r, r.masks), p, cfg.device, aug=aug, on_step=tick)
             _save_net(net, out / f"object_{r.name}.pt")
             for j, imgs in enumerate(frames):
-                probs = infer(net, imgs, p)
-                for i, pr in enumerate(probs):
-                    m = pr > cfg.threshold
-                    if m.any():
-                        labels[j][i] = labels[j][i] | m if i in labels[j] else m
+                superimpose(labels[j], infer(net, imgs, p), cfg.threshold)
         info["superimposed_label_px"] = {
             r.name: int(sum(int(m.sum()) for m in lab.values()))
             for r, lab in zip(results, labels, strict=True)}
@@ -113,6 +109,16 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
                  "train_params": dataclasses.asdict(p)})
     step.finish(info)
     return net, info
+
+
+def superimpose(labels: dict[int, BoolMap], probs: list[NDArray[np.float32]],
+                threshold: float) -> None:
+    """Add one net's inferred masks (``probs[i] > threshold`` on frame ``i``) to ``labels`` by
+    union. A frame where no net fires keeps an empty mask: it is a sample of the static world,
+    not a frame without a label."""
+    for i, pr in enumerate(probs):
+        m = pr > threshold
+        labels[i] = labels[i] | m if i in labels else m
 
 
 def mask_pixels(masks: dict[int, BoolMap]) -> NDArray[np.int64]:

@@ -209,3 +209,19 @@ def test_pyramid_levels_need_an_input_that_halves() -> None:
     assert prob_dynamic(net, x, 3).shape == (1, 1, 192, 320)
     with pytest.raises(ValueError):
         prob_dynamic(net, x, 0)
+
+
+def test_superimposed_labels_are_the_union_and_keep_frames_where_nothing_fired() -> None:
+    from training_offline.fit import superimpose
+
+    a = np.zeros((2, 4, 5), np.float32)
+    a[0, 1, 1] = 0.9
+    b = np.zeros((2, 4, 5), np.float32)
+    b[0, 2, 3] = 0.8
+    b[0, 1, 2] = 0.4  # under the threshold
+    labels: dict[int, np.ndarray] = {}
+    superimpose(labels, list(a), 0.5)
+    superimpose(labels, list(b), 0.5)
+    assert sorted(labels) == [0, 1]
+    assert {tuple(p) for p in np.argwhere(labels[0])} == {(1, 1), (2, 3)}
+    assert not labels[1].any()  # nothing fired: an all-static sample, still trained on
