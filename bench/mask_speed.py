@@ -31,9 +31,10 @@ def one_run(recording: Path, spec: str, mono: bool = False,
             max_frames: int | None = None, processes: int = 0) -> tuple[int, float, str]:
     """``(frames, wall seconds, mask id)`` of one whole-loop run (start-up not counted);
     ``processes``: front-end worker processes (0: threads)."""
+    spec, every = split_every(spec)
     with open_replay(recording, masks=spec == "gt") as src:
         rect = Rectifier(src.calibration, src.rectification)
-        choice = open_mask(spec, recording=recording, camera=rect.camera)
+        choice = open_mask(spec, recording=recording, camera=rect.camera, every=every)
         rt = EdgeRuntime(rect, choice.provider,
                          RuntimeConfig(mono=mono, fps=float(getattr(src, "rate_hz", 20.0)),
                                        model_id=choice.model_id,
@@ -47,7 +48,17 @@ def one_run(recording: Path, spec: str, mono: bool = False,
                     break
         finally:
             rt.close()
-        return n, time.perf_counter() - t0, choice.model_id
+        label = choice.model_id if every == 1 else f"{choice.model_id} every {every}"
+        return n, time.perf_counter() - t0, label
+
+
+def split_every(spec: str) -> tuple[str, int]:
+    """``"model@2"`` -> ``("model", 2)`` (edge-slam's ``--mask model --mask-every 2``);
+    a spec without ``@N`` is computed on every frame."""
+    head, sep, tail = spec.rpartition("@")
+    if sep and tail.isdigit():
+        return head, int(tail)
+    return spec, 1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("recording", type=Path)
     p.add_argument("--mask", action="append", dest="masks", metavar="SPEC",
-                   help="an edge-slam --mask (repeatable; default: none, model)")
+                   help="an edge-slam --mask, SPEC@N for --mask-every N (repeatable; "
+                        "default: none, model)")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--mono", action="store_true")
     p.add_argument("--max-frames", type=int)

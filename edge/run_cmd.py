@@ -27,6 +27,7 @@ from edge.errors import InputError
 from edge.features.frontend_pool import auto_frontend_processes
 from edge.features.orb import OrbConfig
 from edge.ground_truth import GroundTruthTally
+from edge.mask.every import EveryNthMask
 from edge.mask.model import OnnxMask
 from edge.mask.overlay import OverlayWriter
 from edge.mask.select import MaskChoice, add_mask_arguments, open_mask
@@ -183,7 +184,11 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
     for name, mean in s["stage_ms"].items():
         median = s["stage_ms_median"][name]
         lines.append(f"    {name:<9} {mean:8.2f} ms/frame (median {median:.2f})")
-    net = getattr(mask.provider, "inner", mask.provider) if mask is not None else None
+    net = mask.provider if mask is not None else None
+    while net is not None and not isinstance(net, OnnxMask) and hasattr(net, "inner"):
+        if isinstance(net, EveryNthMask):
+            lines.append(f"    mask computed on {net.computed} frames, reused on {net.reused}")
+        net = net.inner
     if isinstance(net, OnnxMask):
         parts = ", ".join(f"{k} {v:.2f}" for k, v in net.times.mean_ms().items())
         lines.append(f"    mask stages: {parts} ms/frame (mean)")
@@ -270,7 +275,7 @@ def run(args: argparse.Namespace) -> int:
         cam = rectifier.camera
         masks = open_mask(args.mask, recording=args.replay, camera=cam,
                           precision=args.mask_precision, threads=args.mask_threads,
-                          margin=args.mask_margin)
+                          margin=args.mask_margin, every=args.mask_every)
         publisher = publisher_from_args(args)
         stack.callback(publisher.close)
         recorder = recorder_from_args(args, source)

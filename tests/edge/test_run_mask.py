@@ -85,6 +85,7 @@ def test_a_mismatched_manifest_stops_before_the_first_frame(
     (["--mask", "x.onnx"], "network file does not exist"),
     (["--mask", "nowhere"], "not model, none, gt, lk"),
     (["--mask", "none", "--overlay-every", "0"], "--overlay-every"),
+    (["--mask", "gt", "--mask-every", "0"], "--mask-every"),
 ])
 def test_bad_mask_arguments_are_one_line(
     recording: Path, no_repo_model: Path, capsys: pytest.CaptureFixture[str],
