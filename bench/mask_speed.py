@@ -48,17 +48,18 @@ def one_run(recording: Path, spec: str, mono: bool = False,
                     break
         finally:
             rt.close()
-        label = choice.model_id if every == 1 else f"{choice.model_id} every {every}"
+        n_every = getattr(choice.provider, "n", 1)
+        label = choice.model_id if n_every == 1 else f"{choice.model_id} every {n_every}"
         return n, time.perf_counter() - t0, label
 
 
-def split_every(spec: str) -> tuple[str, int]:
+def split_every(spec: str) -> tuple[str, int | None]:
     """``"model@2"`` -> ``("model", 2)`` (edge-slam's ``--mask model --mask-every 2``);
-    a spec without ``@N`` is computed on every frame."""
+    a spec without ``@N`` gets edge-slam's default for its kind (None)."""
     head, sep, tail = spec.rpartition("@")
     if sep and tail.isdigit():
         return head, int(tail)
-    return spec, 1
+    return spec, None
 
 
 def main(argv: list[str] | None = None) -> int:

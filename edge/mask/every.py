@@ -8,6 +8,11 @@ changed by less than 0.01, BENCHMARKS.md). With ``N > 1`` the provider runs on a
 index is at least ``N`` past the last one it ran on (so a frame the camera dropped does not
 stretch the reuse), and in between the last mask is returned as it is. A frame of another size
 always gets its own mask.
+
+A network's default is every 2nd frame: on the 752x480 samples that took the mask's share of the
+loop's wall time from 1.19x to 0.96–1.06x with the stereo ATE unchanged (BENCHMARKS.md, session
+of 2026-12-21); ``--mask-every 1`` gives every frame its own mask. The ground truth, the L-K
+baseline (which needs consecutive frames) and a folder of masks are read every frame.
 """
 
 from __future__ import annotations
@@ -15,6 +20,9 @@ from __future__ import annotations
 from edge.errors import InputError
 from edge.mask.base import MaskProvider
 from edge.types import BoolMask, StereoFrame
+
+#: ``--mask-every`` of a network unless told otherwise
+NETWORK_EVERY = 2
 
 
 def check_every(n: int) -> int:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from edge.errors import InputError, ModelError
 from edge.mask.base import MaskProvider, NullMask
-from edge.mask.every import EveryNthMask, check_every
+from edge.mask.every import NETWORK_EVERY, EveryNthMask, check_every
 from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
 from edge.mask.lk import LucasKanadeMask
@@ -53,10 +53,11 @@ def add_mask_arguments(p: argparse.ArgumentParser) -> None:
                         "before dropping keypoints: corners on the object's outline move with "
                         f"it (default {NETWORK_MARGIN_1280:g} for a network, 0 for gt, lk and "
                         "DIR)")
-    p.add_argument("--mask-every", type=int, default=1, metavar="N",
+    p.add_argument("--mask-every", type=int, default=None, metavar="N",
                    help="compute the mask on every N-th frame and reuse it in between (a "
                         "network's cost divided by N; the object moves a few pixels per frame, "
-                        "less than the margin; default %(default)s)")
+                        f"less than the margin; default {NETWORK_EVERY} for a network, 1 for "
+                        "gt, lk and DIR)")
     p.add_argument("--mask-threads", type=int, default=None, metavar="N",
                    help="ONNX Runtime threads (default: half the CPU cores, at least 1)")
 
@@ -96,19 +97,23 @@ def _network(manifest: Path, precision: str, threads: int, named: Path | None) -
 
 def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
               precision: str = "auto", threads: int | None = None,
-              margin: float | None = None, every: int = 1) -> MaskChoice:
+              margin: float | None = None, every: int | None = None) -> MaskChoice:
     """The provider ``--mask spec`` names (see the module docstring), its masks grown by
-    ``margin`` px at 1280 wide (None: the default of its kind) and computed on every
-    ``every``-th frame (:mod:`edge.mask.every`).
+    ``margin`` px at 1280 wide and computed on every ``every``-th frame
+    (:mod:`edge.mask.every`); None: the default of its kind.
 
     Raises:
         InputError: (or a subclass) for anything unusable, in one line naming what to do.
     """
     if margin is not None:
         check_margin(margin)  # before the model is loaded, and also for --mask none
-    check_every(every)
-    choice = _with_margin(_open_mask(spec, recording=recording, camera=camera,
-                                     precision=precision, threads=threads), margin, camera)
+    if every is not None:
+        check_every(every)
+    opened = _open_mask(spec, recording=recording, camera=camera, precision=precision,
+                        threads=threads)
+    if every is None:
+        every = NETWORK_EVERY if isinstance(opened.provider, OnnxMask) else 1
+    choice = _with_margin(opened, margin, camera)
     if every == 1 or isinstance(choice.provider, NullMask):
         return choice
     return MaskChoice(EveryNthMask(choice.provider, every), choice.model_id,

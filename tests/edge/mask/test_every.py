@@ -66,10 +66,12 @@ def test_open_mask_wraps_the_grown_network_and_says_so(tmp_path: Path) -> None:
     path = write_tiny_model(tmp_path)
     cam = RectifiedCamera(width=128, height=96, fx=100.0, fy=100.0, cx=64.0, cy=48.0,
                           baseline_m=0.1)
-    net = open_mask(str(path), recording=None, camera=cam, every=2)
+    net = open_mask(str(path), recording=None, camera=cam)  # a network: every 2nd by default
     assert isinstance(net.provider, EveryNthMask) and isinstance(net.provider.inner, MarginMask)
-    assert net.label.endswith("computed every 2 frames")
-    assert not isinstance(open_mask(str(path), recording=None, camera=cam).provider,
-                          EveryNthMask)
+    assert net.provider.n == 2 and net.label.endswith("computed every 2 frames")
+    assert isinstance(open_mask(str(path), recording=None, camera=cam, every=1).provider,
+                      MarginMask)
+    assert open_mask(str(path), recording=None, camera=cam, every=3).provider.n == 3  # type: ignore[attr-defined]
+    assert not isinstance(open_mask("lk", recording=None, camera=cam).provider, EveryNthMask)
     assert open_mask("none", recording=None, camera=cam, every=2).provider.mask_for(
         _frame(0)) is None

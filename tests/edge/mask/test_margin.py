@@ -69,10 +69,10 @@ def test_a_network_gets_the_default_margin_and_the_others_none(tmp_path: Path) -
     path = write_tiny_model(tmp_path)
     cam = RectifiedCamera(width=128, height=96, fx=100.0, fy=100.0, cx=64.0, cy=48.0,
                           baseline_m=0.1)
-    net = open_mask(str(path), recording=None, camera=cam)
+    net = open_mask(str(path), recording=None, camera=cam, every=1)
     assert isinstance(net.provider, MarginMask) and isinstance(net.provider.inner, OnnxMask)
     assert "margin 2 px (20 at 1280 wide)" in net.label  # the camera is 128 px wide
-    raw = open_mask(str(path), recording=None, camera=cam, margin=0)
+    raw = open_mask(str(path), recording=None, camera=cam, margin=0, every=1)
     assert isinstance(raw.provider, OnnxMask)
     lk = open_mask("lk", recording=None, camera=cam)
     assert not isinstance(lk.provider, MarginMask)
@@ -118,7 +118,7 @@ def test_a_network_grows_its_mask_at_its_own_resolution_like_the_image_dilation(
     path = write_tiny_model(tmp_path, h=48, w=64)
     cam = RectifiedCamera(width=256, height=192, fx=100.0, fy=100.0, cx=128.0, cy=96.0,
                           baseline_m=0.1)
-    raw = open_mask(str(path), recording=None, camera=cam, margin=0)
+    raw = open_mask(str(path), recording=None, camera=cam, margin=0, every=1)
     net = open_mask(str(path), recording=None, camera=cam, margin=40.0)  # 8 px at 256 wide
     assert "margin 8 px" in net.label
     img = np.full((192, 256), 40, np.uint8)
