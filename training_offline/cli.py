@@ -50,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="training steps of the final network (default 700)")
     p.add_argument("--steps-per-object", type=int, metavar="N",
                    help="training steps of each per-object network (default 300)")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="the networks' training seed (default 0); the training varies with "
+                        "it (BENCHMARKS.md): a rerun with another seed trains again and reuses "
+                        "the finished mask steps")
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu",
                    help="where to train (default cpu)")
     p.add_argument("--pyramid-levels", type=int, default=3, metavar="N",
@@ -145,8 +149,10 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.distractors <= 1.0:
         raise InputError(None, f"--distractors must be a share from 0 to 1, got "
                                f"{args.distractors}")
+    if args.seed < 0:
+        raise InputError(None, f"--seed must be a whole number >= 0, got {args.seed}")
     cfg = TrainerConfig(runs=args.runs, jobs=args.jobs, procedure=args.procedure,
-                        device=args.device, int8=not args.no_int8,
+                        device=args.device, int8=not args.no_int8, seed=args.seed,
                         pyramid_levels=args.pyramid_levels, distractors=args.distractors)
     check_pyramid(cfg.pyramid_levels, cfg.input_w, cfg.input_h)
     if args.steps is not None:

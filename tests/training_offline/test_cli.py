@@ -111,3 +111,10 @@ def test_bad_distractor_share(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--distractors", share,
                  "--work", str(tmp_path / "w")]) == 2
     _one_error_line(capsys, "--distractors", "from 0 to 1")
+
+
+def test_a_negative_seed_is_one_clear_error(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--seed", "-1",
+                 "--work", str(tmp_path / "w")]) == 2
+    _one_error_line(capsys, "--seed", ">= 0")

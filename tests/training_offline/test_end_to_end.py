@@ -85,6 +85,21 @@ def test_rerun_reuses_finished_steps(trained: tuple[Path, Path, Path, float],
 
 
 @pytest.mark.slow
+def test_another_seed_trains_again_and_reuses_the_mask_steps(
+        trained: tuple[Path, Path, Path, float], tmp_path: Path) -> None:
+    rec, out, work, _ = trained
+    masks = sorted(p for p in work.glob("*/*/step.json") if p.parts[-3] != "train")
+    before = {p: p.stat().st_mtime_ns for p in masks}
+    out2 = tmp_path / "car_seed1.onnx"
+    assert main([str(rec), "--out", str(out2), "--work", str(work), "--runs", "2",
+                 "--steps", "30", "--steps-per-object", "5", "--seed", "1", "--no-int8"]) == 0
+    assert {p: p.stat().st_mtime_ns for p in masks} == before  # harvest..propagate reused
+    assert file_sha256(out2) != file_sha256(out)  # but another network
+    man = json.loads(out2.with_suffix(".json").read_text())
+    assert man["training"]["config"]["seed"] == 1
+
+
+@pytest.mark.slow
 def test_requantise_makes_a_loadable_int8_and_keeps_the_manifest_honest(
         trained: tuple[Path, Path, Path, float], tmp_path: Path) -> None:
     from edge.mask.manifest import load_manifest
