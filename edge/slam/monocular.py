@@ -9,6 +9,13 @@ chosen motion is decomposed, the matches triangulated and checked (in front of b
 reprojection within the chi-square threshold, parallax). The two keyframes and their points
 are refined by bundle adjustment and the map is scaled so the median depth in the first
 keyframe is 1.
+
+One rule ORB-SLAM2 does not have: a map is made only when **most of the matched image moved**
+(the median displacement of all matches is at least half the minimum parallax, in pixels). With
+a still camera, features on a moving object that a mask missed can alone give an essential
+matrix with enough parallax, and the SLAM then starts a map that follows the object (a false
+start); the static background, the majority once the mask has removed most of the object, says
+the camera has not moved. The reference frame is kept while the camera is still.
 """
 
 from __future__ import annotations
@@ -125,6 +132,17 @@ def _check_motion(
 MIN_PARALLAX_DEG = 0.5
 
 
+def most_of_the_image_moved(p1: F64, p2: F64, fx: float,
+                            min_parallax_deg: float = MIN_PARALLAX_DEG) -> bool:
+    """Whether the median displacement of the matches ``p1 -> p2`` is at least half of
+    ``min_parallax_deg`` in pixels (``fx * tan``): a camera that moved enough for a map moves
+    most of the image at least that much."""
+    if p1.shape[0] == 0:
+        return False
+    d = np.linalg.norm(p2 - p1, axis=1)
+    return float(np.median(d)) >= 0.5 * fx * float(np.tan(np.radians(min_parallax_deg)))
+
+
 def reconstruct_two_view(p1: F64, p2: F64, K: F64, min_points: int = 50,
                          min_parallax_deg: float = MIN_PARALLAX_DEG) -> TwoViewResult | None:
     """Relative motion and points from ``n`` pixel correspondences ``p1``, ``p2`` ``(n, 2)``."""
@@ -195,6 +213,8 @@ class MonocularInitializer:
             return None
         p1 = ref.uv[m.query]
         p2 = frame.uv[m.train]
+        if not most_of_the_image_moved(p1, p2, float(frame.camera.K[0, 0])):
+            return None  # the camera is (still) still: keep the reference and wait
         res = reconstruct_two_view(p1, p2, frame.camera.K)
         if res is None:
             return None

@@ -95,3 +95,42 @@ def test_no_motion_gives_no_reconstruction() -> None:
     scene = make_scene(n_points=400, seed=16)
     f1, _ = make_frame(scene, 0, np.eye(4), noise_px=0.0, stereo=False, clutter=0)
     assert reconstruct_two_view(f1.uv, f1.uv.copy(), f1.camera.K) is None
+
+
+def test_a_still_camera_with_a_moving_object_makes_no_map() -> None:
+    # a third of the points move rigidly (an object the mask missed) while the camera is still:
+    # the two-view fit finds a motion with enough parallax, but most of the image did not move
+    # (without the gate this scene makes a map: the test fails with the rule removed)
+    scene = make_scene(n_points=1500, seed=18, moving_fraction=0.3, moves_from=1,
+                       object_velocity=(0.1, 0.0, 0.0))
+    f1, _ = make_frame(scene, 0, np.eye(4), noise_px=0.5, stereo=False)
+    f2, _ = make_frame(scene, 1, np.eye(4), noise_px=0.5, stereo=False)
+    init = MonocularInitializer()
+    m = Map()
+    assert init.try_initialize(f1, m) is None
+    assert init.try_initialize(f2, m) is None and len(m.keyframes) == 0
+    assert init.reference is f1  # kept while the camera is still
+    # the camera then moves: the map is made from the same reference
+    T3 = se3_exp(np.array([-0.3, 0.0, -0.05, 0.0, 0.02, 0.0]))
+    still = make_scene(n_points=1500, seed=17)  # the object back at rest, for a clean check
+    f1s, _ = make_frame(still, 0, np.eye(4), noise_px=0.1, stereo=False)
+    f3s, _ = make_frame(still, 1, T3, noise_px=0.1, stereo=False)
+    init = MonocularInitializer()
+    assert init.try_initialize(f1s, m) is None
+    assert init.try_initialize(f3s, m) is not None
+
+
+def test_the_motion_gate_is_half_the_minimum_parallax_in_pixels() -> None:
+    from edge.slam.monocular import MIN_PARALLAX_DEG, most_of_the_image_moved
+
+    px = 0.5 * 458.0 * np.tan(np.radians(MIN_PARALLAX_DEG))  # 2.0 px at fx 458
+    p1 = np.zeros((10, 2))
+    moved = np.zeros((10, 2))
+    moved[:6, 0] = px * 1.05  # 6 of 10 moved just enough
+    assert most_of_the_image_moved(p1, moved, 458.0)
+    moved[:6, 0] = px * 0.95
+    assert not most_of_the_image_moved(p1, moved, 458.0)
+    moved[:4, 0] = 50.0  # 4 of 10 moved a lot, the rest not at all
+    moved[4:, 0] = 0.0
+    assert not most_of_the_image_moved(p1, moved, 458.0)
+    assert not most_of_the_image_moved(np.zeros((0, 2)), np.zeros((0, 2)), 458.0)
