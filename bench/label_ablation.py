@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.trainer_eval import ground_truth, iou
+from bench.trainer_eval import ground_truth, iou, network_metrics
 from training_offline import masks_io
 from training_offline.dataset import Sample
 from training_offline.export import export_fp32, onnx_infer, session
@@ -53,23 +53,19 @@ def labels_of(work: Path, source: str, name: str, gt: list[BoolMap | None]
 
 def measure(onnx: Path, recordings: Sequence[Path], cfg: TrainerConfig, every: int = 4
             ) -> dict[str, dict[str, float]]:
-    """Per recording ``{"iou": ...}``, or ``{"fp_area": ...}`` where nothing is dynamic."""
+    """Per recording ``{"iou": ...}``, or ``{"fp_area": ...}`` where nothing is dynamic
+    (:func:`bench.trainer_eval.network_metrics` over every ``every``-th frame)."""
     p = train_params(cfg, 1)
     sess = session(onnx, 1)
+
+    def segment(im: np.ndarray) -> BoolMap:
+        return np.asarray(onnx_infer(sess, [im], p)[0] > cfg.threshold, bool)
+
     out: dict[str, dict[str, float]] = {}
     for rec in recordings:
-        gt, images, _ = ground_truth(rec)
-        dynamic = any(g is not None and g.any() for g in gt)
-        vals = []
-        for i in range(0, len(images), every):
-            m = onnx_infer(sess, [images[i]], p)[0] > cfg.threshold
-            gi = gt[i]
-            g = np.zeros_like(m) if gi is None else gi
-            if not dynamic:
-                vals.append(float((m & ~g).mean()))
-            elif g.any():
-                vals.append(iou(m, g))
-        out[rec.name] = {"iou" if dynamic else "fp_area": round(float(np.mean(vals)), 3)}
+        res = network_metrics(segment, rec, every)
+        key = "iou" if res["iou"] is not None else "fp_area"
+        out[rec.name] = {key: round(float(res[key]), 3)}
     return out
 
 

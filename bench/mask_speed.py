@@ -22,6 +22,7 @@ import numpy as np
 from edge.calib.rectify import Rectifier
 from edge.cli_util import run_with_error_boundary, setup_logging
 from edge.features.frontend_pool import auto_frontend_processes
+from edge.mask.every import EveryNthMask
 from edge.mask.select import open_mask
 from edge.runtime import EdgeRuntime, RuntimeConfig
 from edge.sources.replay import open_replay
@@ -48,8 +49,9 @@ def one_run(recording: Path, spec: str, mono: bool = False,
                     break
         finally:
             rt.close()
-        n_every = getattr(choice.provider, "n", 1)
-        label = choice.model_id if n_every == 1 else f"{choice.model_id} every {n_every}"
+        pv = choice.provider
+        label = (f"{choice.model_id} every {pv.n}" if isinstance(pv, EveryNthMask)
+                 else choice.model_id)
         return n, time.perf_counter() - t0, label
 
 

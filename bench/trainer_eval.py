@@ -129,14 +129,16 @@ def step_metrics(work: Path, name: str, rec: Path) -> dict[str, Any]:
     return out
 
 
-def network_metrics(segment: Callable[[U8], BoolMap], rec: Path) -> dict[str, Any]:
-    """Mean IoU and false-positive area of a segmenter (full grey image -> bool dynamic mask)."""
+def network_metrics(segment: Callable[[U8], BoolMap], rec: Path, every: int = 1
+                    ) -> dict[str, Any]:
+    """Mean IoU and false-positive area of a segmenter (full grey image -> bool dynamic mask)
+    over every ``every``-th frame with a ground-truth mask."""
     gt, images, _ = ground_truth(rec)
     ious, fps = [], []
-    for g, im in zip(gt, images, strict=True):
-        m = segment(im)
+    for g, im in zip(gt[::every], images[::every], strict=True):
         if g is None:
             continue
+        m = segment(im)
         if g.any():
             ious.append(iou(m, g))
         fps.append(float((m & ~g).mean()))

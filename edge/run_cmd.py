@@ -185,13 +185,15 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
         median = s["stage_ms_median"][name]
         lines.append(f"    {name:<9} {mean:8.2f} ms/frame (median {median:.2f})")
     net = mask.provider if mask is not None else None
+    per = "frame"
     while net is not None and not isinstance(net, OnnxMask) and hasattr(net, "inner"):
         if isinstance(net, EveryNthMask):
             lines.append(f"    mask computed on {net.computed} frames, reused on {net.reused}")
+            per = "computed frame"
         net = net.inner
     if isinstance(net, OnnxMask):
         parts = ", ".join(f"{k} {v:.2f}" for k, v in net.times.mean_ms().items())
-        lines.append(f"    mask stages: {parts} ms/frame (mean)")
+        lines.append(f"    mask stages: {parts} ms per {per} (mean)")
     mp = s["mapping"]
     lines.append(f"  local mapping: {mp['keyframes']} keyframes, {mp['ba_runs']} local BAs "
                  f"({mp['ba_ms_mean']:.1f} ms each, {mp['ba_interrupted']} interrupted), "

@@ -41,17 +41,15 @@ class EveryNthMask:
         self.computed = 0
         self.reused = 0
         self._last: BoolMask | None = None
-        self._last_index: int | None = None
-        self._has_last = False
+        self._last_index: int | None = None  # None: nothing computed yet
 
     def mask_for(self, frame: StereoFrame) -> BoolMask | None:
         last = self._last
-        if (self._has_last and self._last_index is not None
-                and 0 <= frame.index - self._last_index < self.n
+        if (self._last_index is not None and 0 <= frame.index - self._last_index < self.n
                 and (last is None or last.shape == frame.left.shape)):
             self.reused += 1
             return last
         mask = self.inner.mask_for(frame)
-        self._last, self._last_index, self._has_last = mask, frame.index, True
+        self._last, self._last_index = mask, frame.index
         self.computed += 1
         return mask
