@@ -1,7 +1,8 @@
 """What the final network's labels are worth: train it on one source of labels, measure it unseen.
 
     python -m bench.label_ablation WORK --labels superimposed|propagated|ground-truth \
-        [--train easy_dragon easy_dromedary easy_car] [--evaluate hard_car ...] [--steps 700]
+        [--train easy_dragon easy_dromedary easy_car] [--evaluate hard_car ...] [--steps 700] \
+        [--seed S] [--final-dynamic-weight W]
 
 ``WORK`` is an ``edge-train --work`` folder of the training recordings. The final network is
 trained as :mod:`training_offline.fit` trains it (same parameters and augmentation), on
@@ -32,7 +33,7 @@ from bench.trainer_eval import ground_truth, iou, network_metrics
 from training_offline import masks_io
 from training_offline.dataset import Sample
 from training_offline.export import export_fp32, onnx_infer, session
-from training_offline.fit import augment_params, train_params
+from training_offline.fit import augment_params, final_params, train_params
 from training_offline.pipeline import BoolMap, TrainerConfig
 
 TRAIN = ("easy_dragon", "easy_dromedary", "easy_car")
@@ -80,10 +81,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--evaluate", nargs="+", default=list(EVALUATE))
     ap.add_argument("--steps", type=int, default=TrainerConfig().steps_final)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--final-dynamic-weight", type=float,
+                    default=TrainerConfig().final_dynamic_weight)
     a = ap.parse_args(argv)
     from training_offline.train import train_net
 
-    cfg = TrainerConfig(seed=a.seed)
+    cfg = TrainerConfig(seed=a.seed, final_dynamic_weight=a.final_dynamic_weight)
     samples: list[Sample] = []
     label_iou: dict[str, float] = {}
     for name in a.train:
@@ -92,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         label_iou[name] = round(float(np.mean(
             [iou(m, g) for i, m in lab.items() if (g := gt[i]) is not None])), 3)
         samples.extend(Sample(images[i], m) for i, m in sorted(lab.items()))
-    p = train_params(cfg, a.steps)
+    p = final_params(cfg, a.steps)
     net = train_net(samples, p, cfg.device, aug=augment_params(cfg))
     with tempfile.TemporaryDirectory() as td:
         onnx = Path(td) / "final.onnx"
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         res = measure(onnx, [a.recordings / n for n in a.evaluate], cfg)
     moving = [v["iou"] for v in res.values() if "iou" in v]
     print(json.dumps({"labels": a.labels, "seed": a.seed, "steps": a.steps,
+                      "final_dynamic_weight": a.final_dynamic_weight,
                       "label_iou": label_iou, "network": res,
                       "mean_iou_moving": round(float(np.mean(moving)), 3) if moving else None}))
     return 0

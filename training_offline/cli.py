@@ -54,6 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the networks' training seed (default 0); the training varies with "
                         "it (BENCHMARKS.md): a rerun with another seed trains again and reuses "
                         "the finished mask steps")
+    p.add_argument("--final-dynamic-weight", type=float, default=2.0, metavar="W",
+                   help="loss weight of the dynamic class in the final network (default 2): "
+                        "4 was steadier across seeds when several objects are superimposed, "
+                        "with more false positives (BENCHMARKS.md)")
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu",
                    help="where to train (default cpu)")
     p.add_argument("--pyramid-levels", type=int, default=3, metavar="N",
@@ -151,9 +155,13 @@ def run(args: argparse.Namespace) -> int:
                                f"{args.distractors}")
     if args.seed < 0:
         raise InputError(None, f"--seed must be a whole number >= 0, got {args.seed}")
+    if not args.final_dynamic_weight > 0:
+        raise InputError(None, f"--final-dynamic-weight must be > 0, got "
+                               f"{args.final_dynamic_weight}")
     cfg = TrainerConfig(runs=args.runs, jobs=args.jobs, procedure=args.procedure,
                         device=args.device, int8=not args.no_int8, seed=args.seed,
-                        pyramid_levels=args.pyramid_levels, distractors=args.distractors)
+                        pyramid_levels=args.pyramid_levels, distractors=args.distractors,
+                        final_dynamic_weight=args.final_dynamic_weight)
     check_pyramid(cfg.pyramid_levels, cfg.input_w, cfg.input_h)
     if args.steps is not None:
         cfg = dataclasses.replace(cfg, steps_final=max(1, args.steps))

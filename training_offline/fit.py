@@ -38,8 +38,15 @@ from training_offline.workdir import StepDir, code_key, stable_key
 
 
 def train_params(cfg: TrainerConfig, steps: int, seed_offset: int = 0) -> TrainParams:
+    """A per-object net's training parameters (and the network's shape and input)."""
     return TrainParams(input_w=cfg.input_w, input_h=cfg.input_h, width=cfg.width, steps=steps,
                        seed=cfg.seed + seed_offset)
+
+
+def final_params(cfg: TrainerConfig, steps: int | None = None) -> TrainParams:
+    """The final net's: ``steps`` (default ``cfg.steps_final``), its dynamic-class weight."""
+    return dataclasses.replace(train_params(cfg, cfg.steps_final if steps is None else steps),
+                               dynamic_weight=cfg.final_dynamic_weight)
 
 
 def augment_params(cfg: TrainerConfig) -> AugmentParams:
@@ -64,6 +71,7 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
     """The final network and what was done (seconds, steps, label pixels)."""
     params = {"procedure": cfg.procedure, "masks": mask_keys, "device": cfg.device,
               "steps_per_object": cfg.steps_per_object, "steps_final": cfg.steps_final,
+              "final_dynamic_weight": cfg.final_dynamic_weight,
               "net": [cfg.input_w, cfg.input_h, cfg.width, cfg.seed],
               "distractors": cfg.distractors,
               "code": code_key("training_offline.train", "training_offline.model",
@@ -101,7 +109,7 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
     samples: list[Sample] = []
     for r, lab in zip(results, labels, strict=True):
         samples.extend(samples_of(r, lab))
-    p = train_params(cfg, cfg.steps_final)
+    p = final_params(cfg)
     net = train_net(samples, p, cfg.device, aug=aug,
                     on_step=lambda s, _l: progress("train final", "", s + 1, p.steps))
     _save_net(net, final_path)

@@ -94,6 +94,11 @@ class TrainerConfig:
     procedure: str = "superimpose"  # or "union"
     steps_per_object: int = 300
     steps_final: int = 700
+    #: the final net's loss weight of the dynamic class (the per-object nets': TrainParams'
+    #: 2.0). 4 made the final net on superimposed labels steadier across seeds (9 paired
+    #: seeds: worst unseen IoU 0.51 -> 0.66, 7 of 9 better) but not a single recording's net
+    #: (held-out robot: lower IoU, more false positives): so 2 by default (BENCHMARKS.md)
+    final_dynamic_weight: float = 2.0
     device: str = "cpu"
     threshold: float = 0.5
     int8: bool = True

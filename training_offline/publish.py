@@ -82,9 +82,9 @@ def evaluate(cfg: TrainerConfig, models: dict[str, Path], results: list[Recordin
 
 
 def train_params_of(cfg: TrainerConfig) -> Any:
-    from training_offline.fit import train_params
+    from training_offline.fit import final_params
 
-    return train_params(cfg, cfg.steps_final)
+    return final_params(cfg)
 
 
 def publish_model(net: DeepLabLite, cfg: TrainerConfig, name: str, out: Path,

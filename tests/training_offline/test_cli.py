@@ -118,3 +118,11 @@ def test_a_negative_seed_is_one_clear_error(tmp_path: Path,
     assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--seed", "-1",
                  "--work", str(tmp_path / "w")]) == 2
     _one_error_line(capsys, "--seed", ">= 0")
+
+
+@pytest.mark.parametrize("weight", ["0", "-2"])
+def test_a_final_dynamic_weight_that_is_not_positive_is_one_clear_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], weight: str) -> None:
+    assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--final-dynamic-weight", weight,
+                 "--work", str(tmp_path / "w")]) == 2
+    _one_error_line(capsys, "--final-dynamic-weight", "> 0")

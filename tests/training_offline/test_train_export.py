@@ -225,3 +225,28 @@ def test_superimposed_labels_are_the_union_and_keep_frames_where_nothing_fired()
     assert sorted(labels) == [0, 1]
     assert {tuple(p) for p in np.argwhere(labels[0])} == {(1, 1), (2, 3)}
     assert not labels[1].any()  # nothing fired: an all-static sample, still trained on
+
+
+def test_the_final_nets_dynamic_weight_reaches_its_training_and_only_its() -> None:
+    """``--final-dynamic-weight`` sets the final net's class weight; the per-object nets keep
+    theirs. And the weight does what it says: on labels no image feature explains (a random
+    30 % of pixels dynamic), the net's dynamic probability tends to the weighted prior, below
+    one half with weight 1 and above it with weight 8."""
+    from training_offline.fit import final_params, train_params
+    from training_offline.pipeline import TrainerConfig
+
+    cfg = TrainerConfig(final_dynamic_weight=4.0, steps_final=123)
+    assert final_params(cfg).dynamic_weight == 4.0
+    assert final_params(cfg).steps == 123 and final_params(cfg, 7).steps == 7
+    assert train_params(cfg, 10).dynamic_weight == TrainParams().dynamic_weight
+
+    rng = np.random.default_rng(3)
+    samples = [Sample(rng.integers(0, 256, (96, 160), dtype=np.uint8),
+                      rng.random((96, 160)) < 0.3) for _ in range(4)]
+    area: dict[float, float] = {}
+    for w in (1.0, 8.0):
+        p = TrainParams(160, 96, width=8, steps=60, batch=4, dynamic_weight=w, dice_weight=0.0)
+        net = train_net(samples, p, aug=AugmentParams(max_zoom=1.0, zoom_out_fraction=0.0))
+        probs = infer(net, [s.image for s in samples], p)
+        area[w] = float(np.mean([(pr > 0.5).mean() for pr in probs]))
+    assert area[1.0] < 0.2 and area[8.0] > 0.8, area
