@@ -5,9 +5,10 @@
 Prints one line per pose (``pose cam0 #12 t=1.234567890 ok map=0 p=[...] q=[...]``), one per
 status message and one when a device appears or disappears; at the end a summary line and,
 with ``--plot``, a top-down picture of each device's trajectory. Stops after ``--count`` poses,
-after ``--timeout`` seconds, or on Ctrl-C. Exit status 0; 1 if ``--count`` was not reached or no
-zenoh peer or router was ever reached (said in one line). ``--plot`` is checked (matplotlib
-installed, the path writable) before the session opens.
+after ``--timeout`` seconds, or on Ctrl-C / SIGTERM (also when a script started it in the
+background, with SIGINT ignored; a second signal stops at once). Exit status 0; 1 if ``--count``
+was not reached or no zenoh peer or router was ever reached (said in one line). ``--plot`` is
+checked (matplotlib installed, the path writable) before the session opens.
 
 The summary counts ``missed`` honestly: per device, every seq up to the highest received that
 never arrived, including those before the first one received (a device starts at seq 0).
@@ -27,6 +28,7 @@ from edge.publish.config import DEFAULT_LISTENER_CONNECT, MODES, build_zenoh_con
 from edge.publish.messages import MessageError, PoseMessage, StatusMessage
 from edge.publish.plot import check_plot_path, write_topdown_plot
 from edge.publish.subscribe import Subscription
+from edge.sources.shutdown import handle_shutdown_signals
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -115,16 +117,18 @@ def _listen(args: argparse.Namespace) -> int:
             print(line, flush=True)
 
     try:
-        while args.count is None or n_poses < args.count:
-            sub.peers_reached()
-            wait = 0.2 if deadline is None else min(0.2, deadline - time.monotonic())
-            if wait <= 0:
-                break
-            try:
-                kind, value = events.get(timeout=wait)
-            except queue.Empty:
-                continue
-            handle(kind, value)
+        # SIGINT / SIGTERM: leave the loop and print the summary (a second one: now)
+        with handle_shutdown_signals(doing="printing the summary") as stop:
+            while (args.count is None or n_poses < args.count) and not stop.requested:
+                sub.peers_reached()
+                wait = 0.2 if deadline is None else min(0.2, deadline - time.monotonic())
+                if wait <= 0:
+                    break
+                try:
+                    kind, value = events.get(timeout=wait)
+                except queue.Empty:
+                    continue
+                handle(kind, value)
     finally:
         sub.close()
         # what arrived before the stop (Ctrl-C, --timeout) but was not handled yet is handled

@@ -53,10 +53,14 @@ class StopFlag:
 
 @contextmanager
 def handle_shutdown_signals(flag: StopFlag | None = None,
-                            signals: tuple[signal.Signals, ...] = DEFAULT_SIGNALS
+                            signals: tuple[signal.Signals, ...] = DEFAULT_SIGNALS,
+                            doing: str = "finishing the current frame, then closing files"
                             ) -> Iterator[StopFlag]:
-    """Install the two-stage handlers for ``signals`` and restore the previous ones on exit.
+    """Install the two-stage handlers for ``signals`` and restore the previous ones on exit;
+    ``doing`` is what the first signal's log line says happens next.
 
+    The handlers replace an *ignored* SIGINT too: a command started in the background by a
+    shell script inherits SIGINT ignored, and ``kill -INT`` must still stop it cleanly.
     Must be called from the main thread (a Python rule for signal handlers).
     """
     stop = flag if flag is not None else StopFlag()
@@ -66,7 +70,7 @@ def handle_shutdown_signals(flag: StopFlag | None = None,
         if stop.requested:
             logger.warning("%s again: stopping now", name)
             raise KeyboardInterrupt(name)
-        logger.info("%s: finishing the current frame, then closing files (again to force)", name)
+        logger.info("%s: %s (again to force)", name, doing)
         stop.request(name)
 
     previous = {sig: signal.signal(sig, handler) for sig in signals}

@@ -222,6 +222,46 @@ def test_listen_cli_started_first_and_stopped_at_once_counts_everything(tmp_path
         "received 120 poses from 1 device(s); missed 0 (0 before the first received"), out
 
 
+def _catches(pid: int, sig: int) -> bool:
+    """Whether process ``pid`` has a handler installed for ``sig`` (Linux: /proc SigCgt)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (sig - 1) & 1)
+    return False
+
+
+@pytest.mark.parametrize("sig_name", ["SIGINT", "SIGTERM"])
+def test_listen_started_in_the_background_stops_on_a_signal_with_its_summary(
+        sig_name: str) -> None:
+    """A script's ``edge-slam listen ... &`` inherits SIGINT ignored; ``kill -INT`` or ``kill``
+    (SIGTERM) must still end it with its summary line, not leave it running or kill it mute."""
+    import signal
+
+    sig = getattr(signal, sig_name)
+    import shlex
+
+    listen = shlex.join([sys.executable, "-m", "edge.cli", "listen", "-q", "--connect",
+                         f"tcp/127.0.0.1:{free_port()}", "--timeout", "120"])
+    # what a shell does to a job it starts in the background: SIGINT ignored, kept over exec
+    cli = subprocess.Popen(["sh", "-c", f"trap '' INT; exec {listen}"], cwd=REPO,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while not (_catches(cli.pid, signal.SIGINT) and _catches(cli.pid, signal.SIGTERM)):
+            assert cli.poll() is None and time.monotonic() - t0 < 60, "listen never got going"
+            time.sleep(0.05)
+        cli.send_signal(sig)
+        out, err = cli.communicate(timeout=30)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+            cli.communicate()
+    assert "Traceback" not in err
+    assert out.splitlines()[-1].startswith("received 0 poses from 0 device(s)"), out
+    assert cli.returncode == 1  # nothing was reached, said in one line
+    assert "no zenoh peer or router was reached" in err
+
+
 def test_gap_fill_fetches_what_zenoh_history_did_not_bring() -> None:
     """When the first pose a subscriber sees from a device is not seq 0 (zenoh's history came
     too late or held less), it asks the device for the earlier ones and delivers all in order."""

@@ -58,14 +58,16 @@ def test_signal_stops_cleanly_and_files_are_complete(tmp_path: Path, sig: signal
 
 
 def test_first_signal_sets_the_flag_second_interrupts() -> None:
+    # what the handlers replace is put back (SIGINT is ignored, not Python's handler, when the
+    # tests were started in the background by a script)
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     with handle_shutdown_signals() as stop:
         assert not stop.requested
         os.kill(os.getpid(), signal.SIGTERM)
         assert stop.requested and stop.reason == "SIGTERM"
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert {sig: signal.getsignal(sig) for sig in before} == before
 
 
 def test_until_stopped_ends_after_the_item_in_progress() -> None:
