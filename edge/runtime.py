@@ -75,7 +75,10 @@ class RuntimeConfig:
     local_ba: bool = True
     threaded_mapping: bool = True
     max_keyframes: int = 200
-    min_init_points: int = 100
+    #: stereo points a frame needs to start a map. A close object hides much of the static
+    #: background from the right camera (and its keypoints are masked): 100 made a camera
+    #: that starts in front of one wait tens of frames (BENCHMARKS.md, raw EuRoC twin)
+    min_init_points: int = 50
     model_id: str = "none"
     #: Threads numpy's BLAS may use (process-wide, set when the runtime is built; None: as
     #: they are). 1: the runtime's own threads are the parallelism (:mod:`edge.native_tuning`).
