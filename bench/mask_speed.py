@@ -35,7 +35,7 @@ def one_run(recording: Path, spec: str, mono: bool = False,
     spec, every = split_every(spec)
     with open_replay(recording, masks=spec == "gt") as src:
         rect = Rectifier(src.calibration, src.rectification)
-        choice = open_mask(spec, recording=recording, camera=rect.camera, every=every)
+        choice = open_mask(spec, recording=recording, camera=rect.camera, every=every, mono=mono)
         rt = EdgeRuntime(rect, choice.provider,
                          RuntimeConfig(mono=mono, fps=float(getattr(src, "rate_hz", 20.0)),
                                        model_id=choice.model_id,

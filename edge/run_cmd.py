@@ -277,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
         cam = rectifier.camera
         masks = open_mask(args.mask, recording=args.replay, camera=cam,
                           precision=args.mask_precision, threads=args.mask_threads,
-                          margin=args.mask_margin, every=args.mask_every)
+                          margin=args.mask_margin, every=args.mask_every, mono=args.mono)
         publisher = publisher_from_args(args)
         stack.callback(publisher.close)
         recorder = recorder_from_args(args, source)

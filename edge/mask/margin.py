@@ -6,10 +6,12 @@ mask also tends to stop a few pixels inside the outline. Growing the mask by a m
 keypoints too (measured in BENCHMARKS.md, "the mask margin"); the static background loses only
 the keypoints next to the object.
 
-The margin is given in pixels at 1280 px wide and scaled with the image width. The grown mask is
-the one the SLAM uses, so it is also what ``--save-masks`` writes and what is published. A
-provider with a ``mask_grown(frame, r_px)`` method (the network) grows its own mask, at its own
-resolution; the others' masks are dilated here, over the box of their dynamic pixels only.
+The margin is given in pixels at 1280 px wide and scaled with the image width. A network's
+default depends on the SLAM: 20 px for stereo, none for monocular (see the constants below).
+The grown mask is the one the SLAM uses, so it is also what ``--save-masks`` writes and what is
+published. A provider with a ``mask_grown(frame, r_px)`` method (the network) grows its own
+mask, at its own resolution; the others' masks are dilated here, over the box of their dynamic
+pixels only.
 """
 
 from __future__ import annotations
@@ -21,8 +23,13 @@ from edge.errors import InputError
 from edge.mask.base import MaskProvider
 from edge.types import BoolMask, StereoFrame
 
-#: the default margin of a network's masks, px at 1280 wide (12 px at 752)
+#: the default margin of a network's masks for the stereo SLAM, px at 1280 wide (12 px at 752)
 NETWORK_MARGIN_1280 = 20.0
+#: the default margin of a network's masks for the monocular SLAM: none. A monocular map is
+#: made and kept from fewer, farther-travelled matches, and the margin's band of static corners
+#: around a close object is what it lacks: on the long monocular suite (3 runs) the margin cost
+#: Success Rate 93 % -> 67 % (BENCHMARKS.md, "the margin in monocular mode").
+NETWORK_MARGIN_MONO_1280 = 0.0
 
 
 def check_margin(px_at_1280: float) -> float:

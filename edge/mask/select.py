@@ -9,7 +9,8 @@
     --mask DIR            a folder of <t_ns>.png masks
 
 ``--mask-margin PX`` grows the masks before keypoints are dropped (:mod:`edge.mask.margin`;
-default 20 px at 1280 wide for a network, 0 for the others).
+default for a network 20 px at 1280 wide with the stereo SLAM and none with the monocular one,
+0 for the others).
 ``--mask-precision auto|fp32|int8`` picks the network's file (auto: a timed probe at start-up);
 naming ``FILE.int8.onnx`` means int8. Every check (manifest, sha256, the graph's input and
 output) happens here, before the first frame; a problem is one :class:`edge.errors.InputError`.
@@ -28,7 +29,13 @@ from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
 from edge.mask.lk import LucasKanadeMask
 from edge.mask.manifest import DEFAULT_MANIFEST, load_manifest, manifest_path_for
-from edge.mask.margin import NETWORK_MARGIN_1280, MarginMask, check_margin, margin_px
+from edge.mask.margin import (
+    NETWORK_MARGIN_1280,
+    NETWORK_MARGIN_MONO_1280,
+    MarginMask,
+    check_margin,
+    margin_px,
+)
 from edge.mask.model import OnnxMask
 from edge.native_tuning import usable_cores
 from edge.types import RectifiedCamera
@@ -51,8 +58,8 @@ def add_mask_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mask-margin", type=float, default=None, metavar="PX",
                    help="grow the mask by PX pixels (at 1280 px wide, scaled with the image) "
                         "before dropping keypoints: corners on the object's outline move with "
-                        f"it (default {NETWORK_MARGIN_1280:g} for a network, 0 for gt, lk and "
-                        "DIR)")
+                        f"it (default for a network {NETWORK_MARGIN_1280:g}, or "
+                        f"{NETWORK_MARGIN_MONO_1280:g} with --mono; 0 for gt, lk and DIR)")
     p.add_argument("--mask-every", type=int, default=None, metavar="N",
                    help="compute the mask on every N-th frame and reuse it in between (a "
                         "network's cost divided by N; the object moves a few pixels per frame, "
@@ -97,10 +104,12 @@ def _network(manifest: Path, precision: str, threads: int, named: Path | None) -
 
 def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
               precision: str = "auto", threads: int | None = None,
-              margin: float | None = None, every: int | None = None) -> MaskChoice:
+              margin: float | None = None, every: int | None = None,
+              mono: bool = False) -> MaskChoice:
     """The provider ``--mask spec`` names (see the module docstring), its masks grown by
     ``margin`` px at 1280 wide and computed on every ``every``-th frame
-    (:mod:`edge.mask.every`); None: the default of its kind.
+    (:mod:`edge.mask.every`); None: the default of its kind (a network's margin: for the
+    monocular SLAM if ``mono``, else for the stereo one).
 
     Raises:
         InputError: (or a subclass) for anything unusable, in one line naming what to do.
@@ -113,17 +122,18 @@ def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
                         threads=threads)
     if every is None:
         every = NETWORK_EVERY if isinstance(opened.provider, OnnxMask) else 1
-    choice = _with_margin(opened, margin, camera)
+    choice = _with_margin(opened, margin, camera, mono)
     if every == 1 or isinstance(choice.provider, NullMask):
         return choice
     return MaskChoice(EveryNthMask(choice.provider, every), choice.model_id,
                       f"{choice.label}, computed every {every} frames")
 
 
-def _with_margin(choice: MaskChoice, margin: float | None, camera: RectifiedCamera
-                 ) -> MaskChoice:
+def _with_margin(choice: MaskChoice, margin: float | None, camera: RectifiedCamera,
+                 mono: bool) -> MaskChoice:
+    network = NETWORK_MARGIN_MONO_1280 if mono else NETWORK_MARGIN_1280
     px = margin if margin is not None else (
-        NETWORK_MARGIN_1280 if isinstance(choice.provider, OnnxMask) else 0.0)
+        network if isinstance(choice.provider, OnnxMask) else 0.0)
     if px == 0 or isinstance(choice.provider, NullMask):
         return choice
     return MaskChoice(MarginMask(choice.provider, px), choice.model_id,

@@ -67,6 +67,24 @@ def test_the_default_runs_the_shipped_model_and_reports_its_id(
     assert (img[..., 2].astype(int) - img[..., 1] > 60).any()  # red: the mask tint, crosses
 
 
+def test_the_network_margin_is_for_the_stereo_slam_not_the_monocular_one(
+    recording: Path, no_repo_model: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    write_tiny_model(no_repo_model / "models", "dynamic", 48, 80)
+
+    def mask_line(*extra: str) -> str:
+        assert main(["--replay", str(recording), "--no-publish", "--max-frames", "3",
+                     *extra]) == 0
+        lines = [ln for ln in capsys.readouterr().out.splitlines()
+                 if ln.startswith("  mask       ")]
+        assert len(lines) == 1
+        return lines[0]
+
+    assert "margin 10 px (20 at 1280 wide)" in mask_line()  # the recording is 640 wide
+    assert "margin" not in mask_line("--mono")
+    assert "margin 4 px (8 at 1280 wide)" in mask_line("--mono", "--mask-margin", "8")
+
+
 def test_a_mismatched_manifest_stops_before_the_first_frame(
     recording: Path, no_repo_model: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

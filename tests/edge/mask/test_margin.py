@@ -78,6 +78,11 @@ def test_a_network_gets_the_default_margin_and_the_others_none(tmp_path: Path) -
     assert not isinstance(lk.provider, MarginMask)
     grown = open_mask("lk", recording=None, camera=cam, margin=8)
     assert isinstance(grown.provider, MarginMask) and "(8 at 1280 wide)" in grown.label
+    # the monocular SLAM's default for a network is no margin; a margin given still applies
+    mono = open_mask(str(path), recording=None, camera=cam, every=1, mono=True)
+    assert isinstance(mono.provider, OnnxMask) and "margin" not in mono.label
+    mono8 = open_mask(str(path), recording=None, camera=cam, margin=8, every=1, mono=True)
+    assert isinstance(mono8.provider, MarginMask) and "(8 at 1280 wide)" in mono8.label
     # the grown network mask covers the raw one and more
     img = np.full((96, 128), 40, np.uint8)
     img[:, :40] = 210
