@@ -80,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--features", type=int, metavar="N",
                    help="ORB keypoints per image (default: 1200 at 752x480, scaled by area)")
     p.add_argument("--no-local-ba", action="store_true", help="skip local bundle adjustment")
+    p.add_argument("--no-point-motion-check", action="store_true",
+                   help="stereo: let a keyframe's new close points into the map without "
+                        "checking that they did not move since a frame 0.15 s earlier "
+                        "(ORB-SLAM2's behaviour; the check keeps objects the mask missed out)")
     p.add_argument("--sync-mapping", action="store_true",
                    help="run local mapping inline after each keyframe instead of in its own "
                         "thread: slower, but the same input always gives the same poses "
@@ -200,6 +204,9 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
                  f"{mp['points_created']} points triangulated, {mp['points_culled']} culled")
     lines.append(f"  keyframes removed: {mp['keyframes_culled']} redundant, "
                  f"{mp['keyframes_forgotten']} oldest at the cap")
+    if s.get("new_points_held_back"):
+        lines.append(f"  new close points held back: {s['new_points_held_back']} (they moved "
+                     "since a frame 0.15 s earlier: not static)")
     lines.extend(_blind_lines(s))
     lines.extend(_state_change_lines(s))
     return "\n".join(lines)
@@ -294,6 +301,7 @@ def run(args: argparse.Namespace) -> int:
             }))
         traj = stack.enter_context(TumWriter(args.trajectory)) if args.trajectory else None
         config = RuntimeConfig(mono=args.mono, local_ba=not args.no_local_ba,
+                               point_motion_check=not args.no_point_motion_check,
                                threaded_mapping=not args.sync_mapping,
                                n_features=args.features,
                                fps=float(getattr(source, "rate_hz", None) or 20.0),

@@ -73,6 +73,8 @@ class RuntimeConfig:
     fps: float = 20.0
     n_features: int | None = None
     local_ba: bool = True
+    #: stereo: a keyframe's new close points must not have moved (``edge.slam.point_motion``)
+    point_motion_check: bool = True
     threaded_mapping: bool = True
     max_keyframes: int = 200
     #: stereo points a frame needs to start a map. A close object hides much of the static
@@ -228,7 +230,9 @@ class EdgeRuntime:
             MonocularInitializer() if config.mono else StereoInitializer(config.min_init_points)
         )
         self.tracker = Tracker(
-            self.map, initializer, self.mapping, TrackingConfig(mono=config.mono, fps=config.fps)
+            self.map, initializer, self.mapping,
+            TrackingConfig(mono=config.mono, fps=config.fps,
+                           check_new_point_motion=config.point_motion_check),
         )
         if config.threaded_mapping:
             self.mapping.start()
@@ -510,6 +514,7 @@ class EdgeRuntime:
             "state_change_counts": dict(self.tracker.change_counts),
             "blind_frames": dict(st.blind),
             "blind_runs": [tuple(r) for r in st.blind_runs],
+            "new_points_held_back": self.tracker.new_points_held_back,
             "mapping": {
                 "keyframes": self.mapping.stats.keyframes,
                 "ba_runs": self.mapping.stats.ba_runs,

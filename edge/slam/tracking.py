@@ -18,7 +18,7 @@ it is. Frames whose image carries no information (``blind``) are not tracked.
 from __future__ import annotations
 
 import logging
-from collections import Counter
+from collections import Counter, deque
 from itertools import chain
 
 import numpy as np
@@ -38,6 +38,7 @@ from edge.slam.matching import (
     search_by_projection,
 )
 from edge.slam.optimizer import PoseObservations, PoseResult, optimize_pose
+from edge.slam.point_motion import check_gap_frames
 from edge.slam.relocalization import relocalize_pose
 from edge.slam.tracking_types import (
     Initializer,
@@ -94,6 +95,12 @@ class Tracker:
         #: Every state change by kind: initialised, lost, relocalised, new map.
         self.change_counts: Counter[str] = Counter()
         self._pending: list[Frame] = []
+        #: Recent frames tracked in the current map, newest last: a keyframe's new close points
+        #: are checked against the one :func:`check_gap_frames` frames back.
+        self._gap = check_gap_frames(config.fps)
+        self._recent: deque[Frame] = deque(maxlen=self._gap + 1)
+        #: New close points of keyframes held back because they moved (see ``point_motion``).
+        self.new_points_held_back = 0
 
     # -- public ---------------------------------------------------------------------------
     @property
@@ -167,6 +174,8 @@ class Tracker:
                             frame.T_cam_world @ invert_T(self.last_frame.T_cam_world)
                         )
                     self.last_T_cam_world = frame.T_cam_world
+                    if self.state is TrackingState.OK:
+                        self._recent.append(frame)
                 self.last_frame = frame
             if event is not None or self.state is not before:
                 msg = event or f"{before.value} -> {self.state.value} at frame {frame.index}"
@@ -195,6 +204,7 @@ class Tracker:
         self.lost_since = frame.index
         self.lost_frames = 0
         self.velocity = None
+        self._recent.clear()
 
     # -- initialisation and new maps --------------------------------------------------------
     def _initialize(self, frame: Frame) -> tuple[str | None, tuple[Frame, ...]]:
@@ -261,6 +271,7 @@ class Tracker:
             return None
         old = self.map.map_id
         self.map.reset()
+        self._recent.clear()
         self.initializer.set_anchor(self.last_T_cam_world)
         self.state = TrackingState.INITIALIZING
         self.ref_kf = None
@@ -446,6 +457,13 @@ class Tracker:
         return res.n_inliers >= need
 
     # -- keyframes --------------------------------------------------------------------------
+    def _earlier(self, frame: Frame) -> Frame | None:
+        """The newest frame tracked in this map at least the check's gap before ``frame``."""
+        for old in reversed(self._recent):
+            if old.index <= frame.index - self._gap:
+                return old
+        return None
+
     def _maybe_insert_keyframe(self, frame: Frame) -> bool:
         if self.ref_kf is None:
             return False
@@ -458,7 +476,8 @@ class Tracker:
             if not ctx.mapping_idle and keyframe_wanted(ctx):
                 self.mapper.interrupt_ba()  # so that mapping can take the next one
             return False
-        kf = insert_keyframe(frame, self.map, self.config)
+        kf, held = insert_keyframe(frame, self.map, self.config, self._earlier(frame))
+        self.new_points_held_back += held
         self.ref_kf = kf
         self.last_kf_index = frame.index
         self.mapper.insert_keyframe(kf)

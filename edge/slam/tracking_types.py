@@ -63,6 +63,9 @@ class TrackingConfig:
     new_map_after_lost: int = 40
     #: Monocular: frames kept while initialising, localised once the first map exists.
     pending_frames: int = 60
+    #: Stereo: a keyframe's new close points must not have moved since a frame tracked about
+    #: 0.15 s earlier (:mod:`edge.slam.point_motion`; not in ORB-SLAM2).
+    check_new_point_motion: bool = True
 
 
 @dataclass(frozen=True)
