@@ -85,6 +85,21 @@ def test_the_network_margin_is_for_the_stereo_slam_not_the_monocular_one(
     assert "margin 4 px (8 at 1280 wide)" in mask_line("--mono", "--mask-margin", "8")
 
 
+def test_the_point_motion_check_is_on_by_default_and_can_be_turned_off(
+    recording: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No mask: the dragon's close points are new points that moved, held back and counted in the
+    summary; ``--no-point-motion-check`` lets them in (ORB-SLAM2's rule)."""
+    def held_line(*extra: str) -> list[str]:
+        assert main(["--replay", str(recording), "--no-publish", "--mask", "none",
+                     "--sync-mapping", "--frontend-processes", "0", *extra]) == 0
+        return [ln for ln in capsys.readouterr().out.splitlines()
+                if "new close points held back" in ln]
+
+    assert len(held_line()) == 1
+    assert held_line("--no-point-motion-check") == []
+
+
 def test_a_mismatched_manifest_stops_before_the_first_frame(
     recording: Path, no_repo_model: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
