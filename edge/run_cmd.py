@@ -35,6 +35,7 @@ from edge.mask.writer import MaskWriter
 from edge.publish.cli_args import add_publish_arguments, publisher_from_args
 from edge.record.outlier_log import OutlierLogWriter
 from edge.runtime import READ_AHEAD, EdgeRuntime, FrameResult, RuntimeConfig
+from edge.slam.point_motion import CHECK_SPAN_S
 from edge.sources.base import CountsDrops, StereoSource
 from edge.sources.camera_args import (
     add_camera_arguments,
@@ -82,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-local-ba", action="store_true", help="skip local bundle adjustment")
     p.add_argument("--no-point-motion-check", action="store_true",
                    help="stereo: let a keyframe's new close points into the map without "
-                        "checking that they did not move since a frame 0.15 s earlier "
+                        f"checking that they did not move since a frame {CHECK_SPAN_S:g} s earlier "
                         "(ORB-SLAM2's behaviour; the check keeps objects the mask missed out)")
     p.add_argument("--sync-mapping", action="store_true",
                    help="run local mapping inline after each keyframe instead of in its own "
@@ -206,7 +207,7 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
                  f"{mp['keyframes_forgotten']} oldest at the cap")
     if s.get("new_points_held_back"):
         lines.append(f"  new close points held back: {s['new_points_held_back']} (they moved "
-                     "since a frame 0.15 s earlier: not static)")
+                     f"since a frame {CHECK_SPAN_S:g} s earlier: not static)")
     lines.extend(_blind_lines(s))
     lines.extend(_state_change_lines(s))
     return "\n".join(lines)
