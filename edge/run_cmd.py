@@ -302,7 +302,7 @@ def run(args: argparse.Namespace) -> int:
             }))
         traj = stack.enter_context(TumWriter(args.trajectory)) if args.trajectory else None
         config = RuntimeConfig(mono=args.mono, local_ba=not args.no_local_ba,
-                               point_motion_check=not args.no_point_motion_check,
+                               check_new_point_motion=not args.no_point_motion_check,
                                threaded_mapping=not args.sync_mapping,
                                n_features=args.features,
                                fps=float(getattr(source, "rate_hz", None) or 20.0),

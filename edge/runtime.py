@@ -74,7 +74,7 @@ class RuntimeConfig:
     n_features: int | None = None
     local_ba: bool = True
     #: stereo: a keyframe's new close points must not have moved (``edge.slam.point_motion``)
-    point_motion_check: bool = True
+    check_new_point_motion: bool = True
     threaded_mapping: bool = True
     max_keyframes: int = 200
     #: stereo points a frame needs to start a map. A close object hides much of the static
@@ -232,7 +232,7 @@ class EdgeRuntime:
         self.tracker = Tracker(
             self.map, initializer, self.mapping,
             TrackingConfig(mono=config.mono, fps=config.fps,
-                           check_new_point_motion=config.point_motion_check),
+                           check_new_point_motion=config.check_new_point_motion),
         )
         if config.threaded_mapping:
             self.mapping.start()

@@ -28,7 +28,7 @@ NETWORK_MARGIN_1280 = 20.0
 #: the default margin of a network's masks for the monocular SLAM: none. A monocular map is
 #: made and kept from fewer, farther-travelled matches, and the margin's band of static corners
 #: around a close object is what it lacks: on the long monocular suite (3 runs) the margin cost
-#: Success Rate 93 % -> 67 % (BENCHMARKS.md, "the margin in monocular mode").
+#: Success Rate 93 % -> 67 % (BENCHMARKS.md, "the mask margin belongs to the stereo SLAM").
 NETWORK_MARGIN_MONO_1280 = 0.0
 
 

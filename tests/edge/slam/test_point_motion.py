@@ -37,7 +37,7 @@ def test_a_static_point_passes_and_a_moved_one_does_not() -> None:
     assert static.sum() > 300 and moved.sum() > 150
     assert still[static].mean() > 0.9
     assert still[moved].mean() < 0.05
-    # nothing to check against: nothing passes
+    # an earlier frame without a pose vouches for nothing
     assert not still_since(kf, kps, make_frame(scene, 2, poses[2], clutter=0)[0]).any()
 
 
