@@ -16,8 +16,9 @@ Per image:
    all levels in one pass); what a level cannot fill passes on to the next one, so a fine texture
    that has no corners at full resolution still yields the target count;
 4. orientation by intensity centroid over a disc of radius 15 on the level image (vectorised);
-5. rBRIEF descriptors by OpenCV's ORB (``cv2.ORB.compute``) on the level image, which OpenCV blurs
-   with a 7x7 Gaussian (sigma 2), as ORB-SLAM2 does.
+5. rBRIEF descriptors of the level blurred by a 7x7 Gaussian (sigma 2), as ORB-SLAM2 does:
+   :mod:`edge.features.rbrief`'s compiled kernel, bit for bit OpenCV's ``cv2.ORB.compute``
+   (which is used where numba is not installed, or with ``OrbConfig(compiled=False)``).
 
 Cost per 752x480 image (one core, ~1200 keypoints): the FAST scans, OpenCV's blur + descriptors
 and the pyramid are most of it; the Python around them is a fixed handful of calls per level.
@@ -40,6 +41,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from edge.features import rbrief
 from edge.features.grid import CellGrid, spread_over_grid_groups
 from edge.features.orientation import HALF_PATCH, intensity_centroid_angle
 from edge.features.pyramid import ImagePyramid, build_pyramid
@@ -131,6 +133,9 @@ class OrbConfig:
     fast_high: int = 20
     fast_low: int = 7
     cell_px: float = 30.0
+    #: orientation and descriptors by :mod:`edge.features.rbrief`'s compiled kernels when numba
+    #: is installed (the same output as OpenCV's ``ORB.compute``, about 4x cheaper)
+    compiled: bool = True
 
 
 class OrbExtractor:
@@ -158,6 +163,8 @@ class OrbExtractor:
             nfeatures=1, scaleFactor=c.scale_factor, nlevels=1, edgeThreshold=EDGE_PX,
             firstLevel=0, WTA_K=2, patchSize=2 * HALF_PATCH + 1,
         )
+        if c.compiled:
+            rbrief.warm_up()  # numba's import and the kernels' load, before the first image
 
     def extract(
         self, image: GrayImage, exclude: BoolMask | LazyMask | None = None
@@ -202,7 +209,7 @@ class OrbExtractor:
         src = chosen if keep is None else keep[chosen]
         xy, resp, level = xy[chosen], resp[chosen], level[chosen]
         st.select_ms = (time.thread_time() - t2) * 1e3
-        return self._describe(pyramid, [cv_kps[i] for i in src.tolist()], xy, resp, level), pyramid
+        return self._describe(pyramid, cv_kps, src, xy, resp, level), pyramid
 
     def _candidates(
         self, pyramid: ImagePyramid
@@ -340,23 +347,37 @@ class OrbExtractor:
     def _describe(
         self,
         pyramid: ImagePyramid,
-        selected: list[cv2.KeyPoint],
+        candidates: list[cv2.KeyPoint],
+        chosen: NDArray[np.intp],
         xy: NDArray[np.float32],
         resp: NDArray[np.float32],
         level: NDArray[np.int64],
     ) -> Keypoints:
-        """Orientation and descriptors of the chosen candidates (grouped by level, ascending)."""
+        """Orientation and descriptors of ``candidates[chosen]`` (grouped by level, ascending),
+        at ``xy`` on their ``level``."""
         t0 = time.thread_time()
         xi = np.rint(xy[:, 0]).astype(np.intp)
         yi = np.rint(xy[:, 1]).astype(np.intp)
         bounds = np.searchsorted(level, np.arange(self.config.n_levels + 1))
-        angle = np.empty(len(selected), dtype=np.float32)
+        angle = np.empty(len(chosen), dtype=np.float32)
+        compiled = self.config.compiled and rbrief.AVAILABLE
         for lvl in np.unique(level).tolist():
             a, b = int(bounds[lvl]), int(bounds[lvl + 1])
-            angle[a:b] = intensity_centroid_angle(pyramid.levels[lvl], xi[a:b], yi[a:b])
+            angle[a:b] = intensity_centroid_angle(pyramid.levels[lvl], xi[a:b], yi[a:b],
+                                                  compiled=compiled)
         t1 = time.thread_time()
         self.stats.orient_ms = (t1 - t0) * 1e3
+        if compiled:
+            desc = np.empty((len(chosen), DESCRIPTOR_BYTES), np.uint8)
+            for lvl in np.unique(level).tolist():
+                a, b = int(bounds[lvl]), int(bounds[lvl + 1])
+                desc[a:b] = rbrief.rbrief(rbrief.descriptor_blur(pyramid.levels[lvl]),
+                                          xy[a:b], angle[a:b])
+            self.stats.describe_ms = (time.thread_time() - t1) * 1e3
+            return Keypoints(xy=_to_level0(pyramid, xy, level), octave=level.astype(np.int32),
+                             angle=angle, response=resp, descriptors=desc)
         # Reuse FAST's keypoint objects (octave 0 already): cheaper than building new ones.
+        selected = [candidates[i] for i in chosen.tolist()]
         for k, x, y, ang in zip(selected, xy[:, 0].tolist(), xy[:, 1].tolist(),
                                 angle.tolist(), strict=True):
             k.pt = (x, y)

@@ -10,18 +10,22 @@ trainer learns from. A match whose point is not in front of the camera at the cu
 is left out of that iteration's normal equations (its projection, and so its Jacobian, is
 meaningless there) and is an outlier at the end of the round.
 
-Everything is vectorised: per iteration the ``(6, 3n)`` Jacobian is written out column by column
-(no ``(n, 3, 3)`` chain rule) and ``H = J W J^T`` is one matrix product.
+Per iteration the normal equations are summed point by point in one compiled pass
+(:func:`_normal_equations_kernel`, :mod:`edge.jit`); without numba, vectorised: the ``(6, 3n)``
+Jacobian written out column by column (no ``(n, 3, 3)`` chain rule) and ``H = J W J^T`` one
+matrix product. The two agree to rounding (tested).
 """
 
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from edge import jit
 from edge.slam.geometry import orthonormalize, se3_exp
 from edge.types import RectifiedCamera
 
@@ -97,7 +101,100 @@ def _depth_ok(z: F64) -> NDArray[np.bool_]:
     return front
 
 
+@jit.kernel
+def _normal_equations_kernel(R: Any, t: Any, pw_t: Any, uv_t: Any, u_right: Any, stereo: Any,
+                             w_in: Any, delta2: Any, robust: bool, cam: Any, H: Any,
+                             g: Any) -> int:
+    """:func:`_normal_equations_numpy` in one pass over the points, when every point is in
+    front (returns -1, ``H`` and ``g`` unset, when one is not: the caller then takes numpy's
+    path, which applies :func:`_depth_ok`'s median rule). ``cam``: ``fx, fy, cx, cy, bf``."""
+    n = pw_t.shape[1]
+    fx, fy, cx, cy, bf = cam[0], cam[1], cam[2], cam[3], cam[4]
+    zmin = np.inf
+    zmax = -np.inf
+    for i in range(n):
+        z = R[2, 0] * pw_t[0, i] + R[2, 1] * pw_t[1, i] + R[2, 2] * pw_t[2, i] + t[2]
+        zmin = min(zmin, z)
+        zmax = max(zmax, z)
+    if n == 0 or not (zmin > MIN_DEPTH_M and zmin > MIN_DEPTH_OF_MEDIAN * zmax):
+        return -1
+    acc = np.zeros(27)  # the 21 entries of H's upper triangle, then g
+    j = np.empty(6)
+    for i in range(n):
+        px, py, pz = pw_t[0, i], pw_t[1, i], pw_t[2, i]
+        x = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz + t[0]
+        y = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz + t[1]
+        z = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz + t[2]
+        inv_z = 1.0 / z
+        xz = x * inv_z
+        yz = y * inv_z
+        u = fx * xz + cx
+        e0 = uv_t[0, i] - u
+        e1 = uv_t[1, i] - (fy * yz + cy)
+        e2 = u_right[i] - (u - bf * inv_z) if stereo[i] else 0.0
+        w = w_in[i]
+        if robust:
+            c2 = (e0 * e0 + e1 * e1 + e2 * e2) * w
+            if c2 > delta2[i]:
+                w = w * np.sqrt(delta2[i] / max(c2, 1e-12))
+        a = fx * inv_z
+        qu = fx * xz
+        for row in range(3 if stereo[i] else 2):
+            if row == 1:
+                j[0] = 0.0
+                j[1] = -fy * inv_z
+                j[2] = fy * yz * inv_z
+                j[3] = fy + fy * yz * yz
+                j[4] = -fy * xz * yz
+                j[5] = -fy * xz
+                e = e1
+            else:
+                q = qu if row == 0 else qu - bf * inv_z
+                j[0] = -a
+                j[1] = 0.0
+                j[2] = q * inv_z
+                j[3] = q * yz
+                j[4] = -fx - q * xz
+                j[5] = fx * yz
+                e = e0 if row == 0 else e2
+            k = 0
+            for r in range(6):
+                wr = w * j[r]
+                for c in range(r, 6):
+                    acc[k] += wr * j[c]
+                    k += 1
+                acc[21 + r] += wr * e
+    k = 0
+    for r in range(6):
+        for c in range(r, 6):
+            H[r, c] = acc[k]
+            H[c, r] = acc[k]
+            k += 1
+        g[r] = acc[21 + r]
+    return n
+
+
 def _normal_equations(
+    T: F64, pw_t: F64, uv_t: F64, u_right: F64, stereo: NDArray[np.bool_], inv_sigma2: F64,
+    delta2: F64 | None, cam: RectifiedCamera,
+) -> tuple[F64, F64, int]:
+    """Gauss-Newton normal equations ``H dx = -g`` of the weighted (robust when ``delta2``
+    is given: Huber with ``delta^2 = delta2``) reprojection error at ``T``; see
+    :func:`_normal_equations_numpy`. Compiled when numba is there and every point is in front
+    (nearly always), numpy's otherwise."""
+    if jit.AVAILABLE:
+        H = np.empty((6, 6))
+        g = np.empty(6)
+        n = _normal_equations_kernel(
+            np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), pw_t, uv_t,
+            u_right, stereo, inv_sigma2, inv_sigma2 if delta2 is None else delta2,
+            delta2 is not None, np.array([cam.fx, cam.fy, cam.cx, cam.cy, cam.bf]), H, g)
+        if n >= 0:
+            return H, g, int(n)
+    return _normal_equations_numpy(T, pw_t, uv_t, u_right, stereo, inv_sigma2, delta2, cam)
+
+
+def _normal_equations_numpy(
     T: F64, pw_t: F64, uv_t: F64, u_right: F64, stereo: NDArray[np.bool_], inv_sigma2: F64,
     delta2: F64 | None, cam: RectifiedCamera,
 ) -> tuple[F64, F64, int]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from edge import jit
 from edge.features.types import INV_LEVEL_SIGMA2
 from edge.slam.geometry import se3_exp, transform_points
 from edge.slam.optimizer import (
@@ -46,10 +47,15 @@ def _problem(seed: int, n: int = 600, behind: int = 0, near: int = 0):
     return T0, PoseObservations(X, uv, ur, INV_LEVEL_SIGMA2[octave])
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("robust", [True, False])
 @pytest.mark.parametrize(("behind", "near"), [(0, 0), (20, 0), (0, 15), (30, 30)])
-def test_normal_equations_equal_the_chain_rule_ones(robust: bool, behind: int,
-                                                    near: int) -> None:
+def test_normal_equations_equal_the_chain_rule_ones(robust: bool, behind: int, near: int,
+                                                    compiled: bool,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    # compiled: numba's one-pass kernel (it hands points behind the camera to numpy's path)
+    assert jit.AVAILABLE
+    monkeypatch.setattr(jit, "AVAILABLE", compiled)
     T0, obs = _problem(7 + behind + near, behind=behind, near=near)
     stereo = np.isfinite(obs.u_right)
     th = np.where(stereo, CHI2_STEREO, CHI2_MONO)

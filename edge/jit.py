@@ -1,0 +1,47 @@
+"""Compiled kernels, on demand: numba where it is installed, the callers' numpy code where not.
+
+A few inner loops of the runtime are compiled with numba (ORB's descriptors and orientation
+moments in :mod:`edge.features.rbrief`, the pose optimiser's normal equations in
+:mod:`edge.slam.optimizer`). numba is imported, and each kernel compiled or loaded from numba's
+cache next to its source file, on the kernel's first call: about 0.4 s of CPU for numba and
+0.1-0.5 s per kernel in a process, so a process that never runs a kernel pays nothing.
+
+Every kernel has a numpy or OpenCV twin that gives the same result (the tests compare them);
+:data:`AVAILABLE` says which one runs. ``EDGE_NO_JIT=1`` in the environment turns the kernels
+off (to compare, or where numba misbehaves).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import os
+from collections.abc import Callable
+from typing import Any
+
+#: True when numba is installed and not turned off by ``EDGE_NO_JIT``.
+AVAILABLE: bool = (importlib.util.find_spec("numba") is not None
+                   and os.environ.get("EDGE_NO_JIT", "") in ("", "0"))
+
+
+class Kernel:
+    """A function compiled by ``numba.njit(cache=True, nogil=True)`` at its first call."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.fn = fn
+        functools.update_wrapper(self, fn)
+
+    @functools.cached_property
+    def compiled(self) -> Callable[..., Any]:
+        import numba
+
+        compiled: Callable[..., Any] = numba.njit(cache=True, nogil=True)(self.fn)
+        return compiled
+
+    def __call__(self, *args: Any) -> Any:
+        return self.compiled(*args)
+
+
+def kernel(fn: Callable[..., Any]) -> Kernel:
+    """Decorator: ``fn`` becomes a :class:`Kernel` (call it only when :data:`AVAILABLE`)."""
+    return Kernel(fn)
