@@ -41,6 +41,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from edge import jit
 from edge.features import rbrief
 from edge.features.grid import CellGrid, spread_over_grid_groups
 from edge.features.orientation import HALF_PATCH, intensity_centroid_angle
@@ -360,7 +361,7 @@ class OrbExtractor:
         yi = np.rint(xy[:, 1]).astype(np.intp)
         bounds = np.searchsorted(level, np.arange(self.config.n_levels + 1))
         angle = np.empty(len(chosen), dtype=np.float32)
-        compiled = self.config.compiled and rbrief.AVAILABLE
+        compiled = self.config.compiled and jit.AVAILABLE
         for lvl in np.unique(level).tolist():
             a, b = int(bounds[lvl]), int(bounds[lvl + 1])
             angle[a:b] = intensity_centroid_angle(pyramid.levels[lvl], xi[a:b], yi[a:b],

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
+from edge import jit
 from edge.features import rbrief
 from edge.types import GrayImage
 
@@ -45,7 +46,7 @@ def intensity_centroid_angle(
     """
     if x.size == 0:
         return np.zeros(0, np.float32)
-    if compiled and rbrief.AVAILABLE:
+    if compiled and jit.AVAILABLE:
         m = rbrief.centroid_moments(image, x, y, radius)
         return np.mod(np.degrees(np.arctan2(m[:, 1], m[:, 0])), 360.0).astype(np.float32)
     weights = _WEIGHTS if radius == HALF_PATCH else _disc_weights(radius)

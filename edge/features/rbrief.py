@@ -16,8 +16,10 @@ at 1280x720, 3000 keypoints, it was half of an image's extraction). The same des
 descriptor with OpenCV's. The intensity-centroid moments of :mod:`edge.features.orientation`
 are summed here too, in integers (the same values as its float32 product).
 
-Without numba (a platform with no wheel) :data:`AVAILABLE` is False and the callers keep
-OpenCV's and numpy's code, which give the same output.
+Without numba (a platform with no wheel, or ``EDGE_NO_JIT=1``: :data:`edge.jit.AVAILABLE`) the
+callers keep OpenCV's and numpy's code, which give the same output. The kernels are compiled or
+loaded on first use: a process that never extracts (the runtime's main process, with front-end
+workers) pays nothing.
 """
 
 from __future__ import annotations
@@ -31,11 +33,6 @@ from numpy.typing import NDArray
 
 from edge import jit
 from edge.types import GrayImage
-
-#: True when the compiled kernels can be used (:data:`edge.jit.AVAILABLE`). They are compiled
-#: or loaded on first use: a process that never extracts (the runtime's main process, with
-#: front-end workers) pays nothing.
-AVAILABLE = jit.AVAILABLE
 
 #: ORB's 256 point pairs ``x0, y0, x1, y1`` (pixels from the keypoint, ``y`` down); bit ``i`` of
 #: a descriptor is ``B(x0, y0) < B(x1, y1)`` on the blurred level ``B``.
@@ -193,7 +190,7 @@ def _moments(image: Any, xs: Any, ys: Any, umax: Any, out: Any) -> None:
 
 def warm_up() -> None:
     """Import numba and load the kernels now (a worker before its first frame)."""
-    if AVAILABLE:
+    if jit.AVAILABLE:
         img = np.zeros((48, 48), np.uint8)
         rbrief(img, np.full((1, 2), 24, np.float32), np.zeros(1, np.float32))
         centroid_moments(img, np.array([24]), np.array([24]), 15)
@@ -211,7 +208,7 @@ def rbrief(blurred: GrayImage, xy: NDArray[np.float32],
            angle: NDArray[np.float32]) -> NDArray[np.uint8]:
     """``(n, 32)`` uint8 descriptors of keypoints ``xy`` ``(n, 2)`` (pixels of the level) with
     ``angle`` ``(n,)`` (degrees) on ``blurred`` (:func:`descriptor_blur` of the level)."""
-    if not AVAILABLE:
+    if not jit.AVAILABLE:
         raise RuntimeError("edge.features.rbrief needs numba")
     out = np.empty((xy.shape[0], 32), np.uint8)
     if xy.shape[0]:
@@ -224,7 +221,7 @@ def rbrief(blurred: GrayImage, xy: NDArray[np.float32],
 def centroid_moments(image: GrayImage, x: NDArray[np.intp], y: NDArray[np.intp],
                      radius: int) -> NDArray[np.float32]:
     """``(n, 2)`` float32 ``m10, m01`` over the disc of ``radius`` around integer pixels."""
-    if not AVAILABLE:
+    if not jit.AVAILABLE:
         raise RuntimeError("edge.features.rbrief needs numba")
     out = np.empty((x.shape[0], 2), np.int64)
     if x.shape[0]:

@@ -43,11 +43,13 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
+from edge import jit
 from edge.features.hamming import hamming_indexed
 from edge.features.pyramid import ImagePyramid
 from edge.features.types import LEVEL_SCALE, N_LEVELS, Keypoints, StereoKeypoints
@@ -209,17 +211,22 @@ def _refine(
     if sel.size == 0:
         return u_out, rms_out
     octave, ul, vl, ur0, wid = octave[sel], ul[sel], vl[sel], ur0[sel], wid[sel]
-    # One fancy index per window ROW: a (len, width) strided view of the flat buffer turns each
-    # row start into a contiguous copy (3x faster than indexing every pixel).
-    row_off = np.arange(k, dtype=np.int64)[None, :] * wid[:, None]  # (s, k)
     top = vl - w
     start_l = left_pyramid.offsets[octave] + top * left_pyramid.widths[octave] + (ul - w)
     start_r = right_pyramid.offsets[octave] + top * wid + (ur0 - span - w)
-    rows_l = _rows(left_pyramid.flat, k)[start_l[:, None] + row_off]
-    rows_r = _rows(right_pyramid.flat, k + n_off - 1)[start_r[:, None] + row_off]
-    patch_l = rows_l.astype(np.float32)  # (s, k, k)
-    strip_r = rows_r.astype(np.float32)  # (s, k, k + n_off - 1)
-    cost = _zero_mean_ssd(patch_l, strip_r, n_off)  # (s, n_off)
+    if jit.AVAILABLE:
+        cost = np.empty((sel.size, n_off), np.float64)
+        _zero_mean_ssd_kernel(left_pyramid.flat, right_pyramid.flat, start_l, start_r, wid,
+                              k, cost)
+    else:
+        # One fancy index per window ROW: a (len, width) strided view of the flat buffer turns
+        # each row start into a contiguous copy (3x faster than indexing every pixel).
+        row_off = np.arange(k, dtype=np.int64)[None, :] * wid[:, None]  # (s, k)
+        rows_l = _rows(left_pyramid.flat, k)[start_l[:, None] + row_off]
+        rows_r = _rows(right_pyramid.flat, k + n_off - 1)[start_r[:, None] + row_off]
+        patch_l = rows_l.astype(np.float32)  # (s, k, k)
+        strip_r = rows_r.astype(np.float32)  # (s, k, k + n_off - 1)
+        cost = _zero_mean_ssd(patch_l, strip_r, n_off)  # (s, n_off)
     best = np.argmin(cost, axis=1)
     interior = (best > 0) & (best < n_off - 1)
     rows = np.arange(sel.size)
@@ -270,6 +277,53 @@ def _zero_mean_ssd(
     n_ssd = ((n * sll - sl * sl)[:, None] + (n * srr - sr * sr)
              - 2.0 * (n * lr.astype(np.float64) - sl[:, None] * sr))
     return np.maximum(n_ssd, 0.0) / n
+
+
+@jit.kernel
+def _zero_mean_ssd_kernel(flat_l: Any, flat_r: Any, start_l: Any, start_r: Any, stride: Any,
+                          k: int, cost: Any) -> None:
+    """:func:`_zero_mean_ssd` of windows read straight from the pyramids' flat buffers: match
+    ``i``'s left ``k x k`` window starts at ``start_l[i]``, its right strip (``k`` rows of ``k +
+    n_off - 1``) at ``start_r[i]``, rows ``stride[i]`` apart; ``cost`` ``(s, n_off)`` is filled.
+    The sums are exact integers and are combined by the same float64 expression: the same
+    costs to the last bit."""
+    n_off = cost.shape[1]
+    width = k + n_off - 1
+    n = float(k * k)
+    col = np.empty(width, np.int64)
+    col2 = np.empty(width, np.int64)
+    lr = np.empty(n_off, np.int64)
+    for i in range(cost.shape[0]):
+        sl = np.int64(0)
+        sll = np.int64(0)
+        col[:] = 0
+        col2[:] = 0
+        lr[:] = 0
+        for r in range(k):
+            left_row = flat_l[start_l[i] + r * stride[i]:start_l[i] + r * stride[i] + k]
+            right_row = flat_r[start_r[i] + r * stride[i]:start_r[i] + r * stride[i] + width]
+            for x in range(width):
+                v = np.int64(right_row[x])
+                col[x] += v
+                col2[x] += v * v
+            for c in range(k):
+                lv = np.int64(left_row[c])
+                sl += lv
+                sll += lv * lv
+                for o in range(n_off):
+                    lr[o] += lv * np.int64(right_row[o + c])
+        fsl = float(sl)
+        left_term = n * float(sll) - fsl * fsl
+        for o in range(n_off):
+            sr = np.int64(0)
+            srr = np.int64(0)
+            for c in range(k):
+                sr += col[o + c]
+                srr += col2[o + c]
+            fsr = float(sr)
+            n_ssd = (left_term + (n * float(srr) - fsr * fsr)
+                     - 2.0 * (n * float(lr[o]) - fsl * fsr))
+            cost[i, o] = max(n_ssd, 0.0) / n
 
 
 def _rows(flat: NDArray[np.uint8], width: int) -> NDArray[np.uint8]:

@@ -16,7 +16,7 @@ from tests.edge.features.synthetic import textured
 
 def test_numba_is_there_so_the_kernels_are_what_runs() -> None:
     # numba is a dependency: without it every comparison below would compare OpenCV with itself
-    assert jit.AVAILABLE and rbrief.AVAILABLE
+    assert jit.AVAILABLE
 
 
 def _opencv_descriptors(level: np.ndarray, xy: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -79,3 +79,9 @@ def test_the_pattern_has_256_distinct_pairs_inside_the_patch() -> None:
     assert (np.hypot(p[:, 0], p[:, 1]) <= 15 * np.sqrt(2)).all()
     assert len({tuple(r) for r in p}) == 256
     assert not (p[:, :2] == p[:, 2:]).all(axis=1).any()  # no pair compares a pixel with itself
+
+
+def test_the_pattern_is_the_one_probing_opencv_finds() -> None:
+    from bench.orb_pattern_probe import probe_pairs
+
+    np.testing.assert_array_equal(probe_pairs(), rbrief.ORB_PAIRS)

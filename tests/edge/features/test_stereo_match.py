@@ -152,3 +152,17 @@ def test_window_cost_is_the_exact_zero_mean_ssd() -> None:
     got = _zero_mean_ssd(patch, strip, n_off)
     want = _ssd_brute(patch.astype(np.float64), strip.astype(np.float64))
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-7)
+
+
+@pytest.mark.parametrize("plane", [(0.0, 0.0, 23.4), (0.03, 0.02, 8.0)])
+def test_the_compiled_window_costs_give_the_same_matches_as_numpys(
+        plane: tuple[float, float, float], monkeypatch: pytest.MonkeyPatch) -> None:
+    from edge import jit
+
+    assert jit.AVAILABLE
+    compiled = _match(plane)
+    monkeypatch.setattr(jit, "AVAILABLE", False)
+    vectorised = _match(plane)
+    assert compiled.matched.sum() > 500
+    np.testing.assert_array_equal(compiled.u_right, vectorised.u_right)
+    np.testing.assert_array_equal(compiled.depth_m, vectorised.depth_m)
