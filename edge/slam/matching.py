@@ -2,17 +2,21 @@
 
 All searches are vectorised: candidate (query, keypoint) pairs are generated from a uniform
 grid of cells, Hamming distances are computed for all pairs at once (``np.bitwise_count`` on
-64-bit words), and the best match per query and then per keypoint is kept.
+64-bit words), and the best match per query and then per keypoint is kept. The projection
+search does the same in one compiled pass where numba is there (:func:`_search_kernel`, the
+same matches: tested).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from edge import jit
 from edge.features.types import LEVEL_SCALE, N_LEVELS, SCALE_FACTOR
 
 F64 = NDArray[np.float64]
@@ -62,8 +66,8 @@ class KeypointGrid:
         self.ptr = np.zeros(counts.shape[0] + 1, np.int64)
         np.cumsum(counts, out=self.ptr[1:])
         self.xy = xy
-        self._x = np.ascontiguousarray(xy[self.order, 0])  # in the sorted order
-        self._y = np.ascontiguousarray(xy[self.order, 1])
+        self.sorted_x = np.ascontiguousarray(xy[self.order, 0], np.float64)  # sorted order
+        self.sorted_y = np.ascontiguousarray(xy[self.order, 1], np.float64)
 
     def pairs_within(self, uv: F64, radius: F64) -> tuple[I64, I64]:
         """``(query, keypoint)`` index pairs with ``|dx| <= r`` and ``|dy| <= r`` (a box).
@@ -91,7 +95,8 @@ class KeypointGrid:
         qi = np.repeat(q, cnt)
         pos = np.arange(total) + np.repeat(begin - (np.cumsum(cnt) - cnt), cnt)
         r = radius[qi]
-        keep = (np.abs(self._x[pos] - u[qi]) <= r) & (np.abs(self._y[pos] - v[qi]) <= r)
+        keep = ((np.abs(self.sorted_x[pos] - u[qi]) <= r)
+                & (np.abs(self.sorted_y[pos] - v[qi]) <= r))
         return qi[keep], self.order[pos[keep]].astype(np.int64)
 
 
@@ -227,6 +232,22 @@ def search_by_projection(
     """
     fx, fy, cx, cy, bf = camera_fx_fy_cx_cy_bf
     w, h = image_size
+    if jit.AVAILABLE:
+        if grid is None:
+            grid = KeypointGrid(kp_xy, w, h)
+        visible = np.zeros(query.xyz.shape[0], bool)
+        normal = query.normal if query.normal is not None else np.zeros((0, 3))
+        q_out, k_out, d_out = _search_kernel(
+            np.ascontiguousarray(query.xyz, np.float64),
+            np.ascontiguousarray(query.descriptor).view(np.uint64),
+            np.ascontiguousarray(T_cam_world, np.float64), np.asarray(query.ref_dist, np.float64),
+            query.ref_octave.astype(np.int64), np.ascontiguousarray(normal, np.float64),
+            np.array([fx, fy, cx, cy, bf, w, h, radius_px]), LEVEL_SCALE,
+            float(np.log(SCALE_FACTOR)), grid.cell, grid.ncx, grid.ncy, grid.ptr,
+            grid.order.astype(np.int64), grid.sorted_x, grid.sorted_y, available,
+            kp_octave.astype(np.int64), np.asarray(kp_u_right, np.float64),
+            np.ascontiguousarray(kp_desc).view(np.uint64), int(th), float(ratio), visible)
+        return Matches(q_out, k_out, d_out), visible
     Xc = query.xyz @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
     z = Xc[:, 2]
     front = z > 1e-6
@@ -249,15 +270,124 @@ def search_by_projection(
         return Matches(e, e, e), visible
     level = predict_level(dist[qv], query.ref_dist[qv], query.ref_octave[qv])
     radius = radius_px * LEVEL_SCALE[level]
-    uv = np.stack([u[qv], v[qv]], axis=1)
     if grid is None:
         grid = KeypointGrid(kp_xy, w, h)
+    ur_pred = u[qv] - bf / zs[qv]
+    uv = np.stack([u[qv], v[qv]], axis=1)
     qi, ki = grid.pairs_within(uv, radius)
     keep = available[ki] & (np.abs(kp_octave[ki] - level[qi]) <= 1)
     ur_kp = kp_u_right[ki]
-    ur_pred = (u[qv] - bf / zs[qv])[qi]
-    keep &= ~(np.isfinite(ur_kp) & (np.abs(ur_kp - ur_pred) > radius[qi]))
+    keep &= ~(np.isfinite(ur_kp) & (np.abs(ur_kp - ur_pred[qi]) > radius[qi]))
     qi, ki = qi[keep], ki[keep]
     d = hamming(query.descriptor[qv[qi]], kp_desc[ki])
     found = best_unique(qi, ki, d, th, ratio, level=kp_octave)
     return Matches(qv[found.query].astype(np.int64), found.train, found.distance), visible
+
+
+@jit.kernel
+def _search_kernel(xyz: Any, qdesc: Any, T: Any, ref_dist: Any, ref_octave: Any, normal: Any,
+                   cam: Any,
+                   level_scale: Any, log_scale: float, cell: float, ncx: int, ncy: int,
+                   ptr: Any, order: Any, sx: Any, sy: Any, available: Any, kp_octave: Any,
+                   kp_ur: Any, kdesc: Any, th: int, ratio: float, visible: Any) -> Any:
+    """:func:`search_by_projection` in one pass over the points: the visibility tests and the
+    predicted level, then :meth:`KeypointGrid.pairs_within`, the candidate tests,
+    :func:`hamming` and :func:`best_unique` -- per point the best and second best candidate by
+    ``(distance, keypoint)``, the order of ``best_unique``'s sort; then, per keypoint, the
+    point of lowest ``(distance, point)``. ``cam``: ``fx, fy, cx, cy, bf, width, height,
+    radius_px``; ``normal`` ``(0, 3)`` for none; ``visible`` ``(m,)`` is filled. Returns
+    ``(point, keypoint, distance)`` int64 arrays ordered by keypoint, as ``best_unique``'s."""
+    fx, fy, cx, cy, bf = cam[0], cam[1], cam[2], cam[3], cam[4]
+    w, h, radius_px = cam[5], cam[6], cam[7]
+    n_levels = level_scale.shape[0]
+    center = np.empty(3)
+    for c in range(3):
+        center[c] = -(T[0, c] * T[0, 3] + T[1, c] * T[1, 3] + T[2, c] * T[2, 3])
+    m = xyz.shape[0]
+    n = kp_octave.shape[0]
+    best_k = np.full(m, -1, np.int64)
+    best_d = np.zeros(m, np.int64)
+    for q in range(m):
+        X, Y, Z = xyz[q, 0], xyz[q, 1], xyz[q, 2]
+        z = T[2, 0] * X + T[2, 1] * Y + T[2, 2] * Z + T[2, 3]
+        if not z > 1e-6:
+            continue
+        uq = fx * (T[0, 0] * X + T[0, 1] * Y + T[0, 2] * Z + T[0, 3]) / z + cx
+        vq = fy * (T[1, 0] * X + T[1, 1] * Y + T[1, 2] * Z + T[1, 3]) / z + cy
+        if not (uq >= 0 and uq < w and vq >= 0 and vq < h):
+            continue
+        rx, ry, rz = X - center[0], Y - center[1], Z - center[2]
+        dist = np.sqrt(rx * rx + ry * ry + rz * rz)
+        scaled = ref_dist[q] * level_scale[ref_octave[q]]
+        if not (dist >= scaled / level_scale[n_levels - 1] * 0.8 and dist <= scaled * 1.2):
+            continue
+        if normal.shape[0] > 0:
+            cos = (rx * normal[q, 0] + ry * normal[q, 1] + rz * normal[q, 2]) / max(dist, 1e-12)
+            if not cos >= 0.5:
+                continue
+        visible[q] = True
+        lvl_f = np.ceil(np.log(scaled / max(dist, 1e-9)) / log_scale)
+        lvl = 0 if np.isnan(lvl_f) else int(min(max(lvl_f, 0.0), n_levels - 1.0))
+        best_lvl = lvl
+        r = radius_px * level_scale[lvl]
+        ur_pred = uq - bf / z
+        x0 = min(max(int(np.floor((uq - r) / cell)), 0), ncx - 1)
+        x1 = min(max(int(np.floor((uq + r) / cell)), 0), ncx - 1)
+        y0 = min(max(int(np.floor((vq - r) / cell)), 0), ncy - 1)
+        y1 = min(max(int(np.floor((vq + r) / cell)), 0), ncy - 1)
+        b_d = 1 << 30
+        b_k = -1
+        s_d = 1 << 30
+        s_k = -1
+        for row in range(y0, y1 + 1):
+            for pos in range(ptr[row * ncx + x0], ptr[row * ncx + x1 + 1]):
+                if abs(sx[pos] - uq) > r or abs(sy[pos] - vq) > r:
+                    continue
+                k = order[pos]
+                if not available[k] or abs(kp_octave[k] - best_lvl) > 1:
+                    continue
+                if np.isfinite(kp_ur[k]) and abs(kp_ur[k] - ur_pred) > r:
+                    continue
+                d = 0
+                for word in range(4):  # popcount (LLVM turns this into the instruction)
+                    x = qdesc[q, word] ^ kdesc[k, word]
+                    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+                    x = ((x & np.uint64(0x3333333333333333))
+                         + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333)))
+                    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+                    d += int((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+                if d < b_d or (d == b_d and k < b_k):
+                    s_d, s_k = b_d, b_k
+                    b_d, b_k = d, k
+                elif d < s_d or (d == s_d and k < s_k):
+                    s_d, s_k = d, k
+        if b_k < 0 or b_d > th:
+            continue
+        if ratio < 1.0 and s_k >= 0 and kp_octave[s_k] == kp_octave[b_k] and b_d > ratio * s_d:
+            continue
+        best_k[q] = b_k
+        best_d[q] = b_d
+    # one query per keypoint: the lowest (distance, query)
+    owner = np.full(n, -1, np.int64)
+    for q in range(m):
+        k = best_k[q]
+        if k < 0:
+            continue
+        o = owner[k]
+        if o < 0 or best_d[q] < best_d[o]:
+            owner[k] = q
+    count = 0
+    for k in range(n):
+        if owner[k] >= 0:
+            count += 1
+    out_q = np.empty(count, np.int64)
+    out_k = np.empty(count, np.int64)
+    out_d = np.empty(count, np.int64)
+    i = 0
+    for k in range(n):
+        if owner[k] >= 0:
+            out_q[i] = owner[k]
+            out_k[i] = k
+            out_d[i] = best_d[owner[k]]
+            i += 1
+    return out_q, out_k, out_d

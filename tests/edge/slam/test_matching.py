@@ -79,3 +79,68 @@ def test_brute_force_finds_noisy_copies() -> None:
     m = match_brute_force(query, train, th=50, ratio=0.8)
     assert len(m) == 100
     np.testing.assert_array_equal(m.train, perm[m.query])
+
+
+def _projection_problem(seed: int, n: int = 1500, m: int = 1200) -> tuple:
+    """Keypoints of a 1280x720 frame and map points that project near copies of them (noisy
+    descriptors, some random; a third of the keypoints twins of others), some behind the
+    camera, outside the image, out of their scale range or seen from behind; a camera turned a
+    little."""
+    from edge.slam.geometry import se3_exp
+    from edge.slam.matching import ProjectionQuery
+
+    rng = np.random.default_rng(seed)
+    w, h, f = 1280, 720, 700.0
+    kp_xy = np.c_[rng.uniform(0, w, n), rng.uniform(0, h, n)]
+    kp_octave = rng.integers(0, 8, n).astype(np.int32)
+    kp_desc = rng.integers(0, 256, (n, 32), dtype=np.uint8)
+    kp_u_right = np.where(rng.random(n) < 0.7, kp_xy[:, 0] - rng.uniform(0, 60, n), np.nan)
+    third = n // 3  # twins: the same descriptor a pixel away (ties, and the ratio test)
+    kp_xy[-third:] = kp_xy[:third] + rng.uniform(-1, 1, (third, 2))
+    kp_desc[-third:] = kp_desc[:third]
+    kp_octave[-third:] = kp_octave[:third]
+    T = se3_exp(rng.normal(0, 0.02, 6))
+    src = rng.integers(0, n, m)
+    z = rng.uniform(1, 10, m)
+    z[:40] *= -1  # behind
+    uv = kp_xy[src] + rng.normal(0, 3, (m, 2))
+    uv[40:80] += 900  # outside
+    cam_pts = np.c_[(uv[:, 0] - 640) * z / f, (uv[:, 1] - 360) * z / f, z]
+    Tinv = np.linalg.inv(T)
+    xyz = cam_pts @ Tinv[:3, :3].T + Tinv[:3, 3]
+    desc = kp_desc[src].copy()
+    flip = rng.random((m, 32)) < 0.06
+    desc[flip] ^= rng.integers(1, 256, int(flip.sum()), dtype=np.uint8)
+    bad = rng.random(m) < 0.2
+    desc[bad] = rng.integers(0, 256, (int(bad.sum()), 32), dtype=np.uint8)
+    ref_dist = np.abs(z) * rng.uniform(0.5, 1.5, m)
+    ref_dist[80:120] *= 20  # out of the scale range
+    centre = Tinv[:3, 3]
+    normal = (xyz - centre) / np.linalg.norm(xyz - centre, axis=1, keepdims=True)
+    normal[120:160] *= -1  # seen from behind
+    query = ProjectionQuery(xyz, desc, ref_dist, kp_octave[src], normal)
+    kwargs = dict(kp_xy=kp_xy, kp_octave=kp_octave, kp_desc=kp_desc, kp_u_right=kp_u_right,
+                  available=rng.random(n) < 0.9, camera_fx_fy_cx_cy_bf=(f, f, 640.0, 360.0, 84.0),
+                  image_size=(w, h), radius_px=7.5)
+    return T, query, kwargs
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("ratio", [0.8, 1.0])
+def test_the_compiled_projection_search_finds_the_same_matches_as_numpys(
+        seed: int, ratio: float, monkeypatch: pytest.MonkeyPatch) -> None:
+    from edge import jit
+    from edge.slam.matching import ProjectionQuery, search_by_projection
+
+    assert jit.AVAILABLE
+    T, query, kw = _projection_problem(seed)
+    if seed % 2:  # no normals: no viewing-angle test
+        query = ProjectionQuery(query.xyz, query.descriptor, query.ref_dist, query.ref_octave)
+    compiled, vis_c = search_by_projection(T, query, ratio=ratio, **kw)
+    monkeypatch.setattr(jit, "AVAILABLE", False)
+    vectorised, vis_v = search_by_projection(T, query, ratio=ratio, **kw)
+    assert 100 < len(compiled) < vis_c.sum() < len(vis_c) - 100
+    np.testing.assert_array_equal(vis_c, vis_v)
+    np.testing.assert_array_equal(compiled.query, vectorised.query)
+    np.testing.assert_array_equal(compiled.train, vectorised.train)
+    np.testing.assert_array_equal(compiled.distance, vectorised.distance)
