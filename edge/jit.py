@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -25,7 +26,12 @@ AVAILABLE: bool = (importlib.util.find_spec("numba") is not None
 
 
 class Kernel:
-    """A function compiled by ``numba.njit(cache=True, nogil=True)`` at its first call."""
+    """A function compiled by ``numba.njit(cache=True, nogil=True)`` at its first call.
+
+    Compiling it first compiles the kernels it calls (globals of its module that are
+    :class:`Kernel` objects) and puts each compiled function in its module in place of the
+    :class:`Kernel`: numba then sees, and inlines, compiled functions.
+    """
 
     def __init__(self, fn: Callable[..., Any]) -> None:
         self.fn = fn
@@ -35,7 +41,14 @@ class Kernel:
     def compiled(self) -> Callable[..., Any]:
         import numba
 
+        module = sys.modules[self.fn.__module__].__dict__
+        for name in self.fn.__code__.co_names:
+            inner = module.get(name)
+            if isinstance(inner, Kernel) and inner is not self:
+                module[name] = inner.compiled
         compiled: Callable[..., Any] = numba.njit(cache=True, nogil=True)(self.fn)
+        if module.get(self.fn.__name__) is self:
+            module[self.fn.__name__] = compiled
         return compiled
 
     def __call__(self, *args: Any) -> Any:

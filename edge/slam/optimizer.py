@@ -102,35 +102,50 @@ def _depth_ok(z: F64) -> NDArray[np.bool_]:
 
 
 @jit.kernel
-def _normal_equations_kernel(R: Any, t: Any, pw_t: Any, uv_t: Any, u_right: Any, stereo: Any,
-                             w_in: Any, delta2: Any, robust: bool, cam: Any, H: Any,
-                             g: Any) -> int:
-    """:func:`_normal_equations_numpy` in one pass over the points, when every point is in
-    front (returns -1, ``H`` and ``g`` unset, when one is not: the caller then takes numpy's
-    path, which applies :func:`_depth_ok`'s median rule). ``cam``: ``fx, fy, cx, cy, bf``."""
-    n = pw_t.shape[1]
+def _normal_equations_kernel(T: Any, pw: Any, uv: Any, u_right: Any, stereo: Any, w_in: Any,
+                             delta2: Any, robust: bool, use: Any, cam: Any, H: Any, g: Any,
+                             z: Any) -> int:
+    """:func:`_normal_equations_numpy` over the points ``use`` selects, in one pass: ``pw``
+    ``(n, 3)``, ``uv`` ``(n, 2)``, ``cam`` ``fx, fy, cx, cy, bf``; fills ``H`` ``(6, 6)``, ``g``
+    ``(6,)`` (``z`` ``(n,)`` is scratch) and returns how many points are in front
+    (:func:`_depth_ok`'s rule)."""
+    n = pw.shape[0]
     fx, fy, cx, cy, bf = cam[0], cam[1], cam[2], cam[3], cam[4]
     zmin = np.inf
     zmax = -np.inf
+    n_used = 0
     for i in range(n):
-        z = R[2, 0] * pw_t[0, i] + R[2, 1] * pw_t[1, i] + R[2, 2] * pw_t[2, i] + t[2]
-        zmin = min(zmin, z)
-        zmax = max(zmax, z)
-    if n == 0 or not (zmin > MIN_DEPTH_M and zmin > MIN_DEPTH_OF_MEDIAN * zmax):
-        return -1
+        if use[i]:
+            z[i] = T[2, 0] * pw[i, 0] + T[2, 1] * pw[i, 1] + T[2, 2] * pw[i, 2] + T[2, 3]
+            zmin = min(zmin, z[i])
+            zmax = max(zmax, z[i])
+            n_used += 1
+    z_cut = MIN_DEPTH_M  # a point counts when z > z_cut
+    if n_used > 0 and not (zmin > MIN_DEPTH_M and zmin > MIN_DEPTH_OF_MEDIAN * zmax):
+        ahead = np.empty(n_used)
+        n_ahead = 0
+        for i in range(n):
+            if use[i] and z[i] > MIN_DEPTH_M:
+                ahead[n_ahead] = z[i]
+                n_ahead += 1
+        if n_ahead > 0:
+            z_cut = max(MIN_DEPTH_M, MIN_DEPTH_OF_MEDIAN * np.median(ahead[:n_ahead]))
     acc = np.zeros(27)  # the 21 entries of H's upper triangle, then g
     j = np.empty(6)
+    n_front = 0
     for i in range(n):
-        px, py, pz = pw_t[0, i], pw_t[1, i], pw_t[2, i]
-        x = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz + t[0]
-        y = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz + t[1]
-        z = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz + t[2]
-        inv_z = 1.0 / z
+        if not use[i] or not z[i] > z_cut:
+            continue
+        n_front += 1
+        px, py, pz = pw[i, 0], pw[i, 1], pw[i, 2]
+        x = T[0, 0] * px + T[0, 1] * py + T[0, 2] * pz + T[0, 3]
+        y = T[1, 0] * px + T[1, 1] * py + T[1, 2] * pz + T[1, 3]
+        inv_z = 1.0 / z[i]
         xz = x * inv_z
         yz = y * inv_z
         u = fx * xz + cx
-        e0 = uv_t[0, i] - u
-        e1 = uv_t[1, i] - (fy * yz + cy)
+        e0 = uv[i, 0] - u
+        e1 = uv[i, 1] - (fy * yz + cy)
         e2 = u_right[i] - (u - bf * inv_z) if stereo[i] else 0.0
         w = w_in[i]
         if robust:
@@ -171,7 +186,122 @@ def _normal_equations_kernel(R: Any, t: Any, pw_t: Any, uv_t: Any, u_right: Any,
             H[c, r] = acc[k]
             k += 1
         g[r] = acc[21 + r]
-    return n
+    return n_front
+
+
+@jit.kernel
+def _solve_spd6(H: Any, b: Any, x: Any) -> bool:
+    """``x = H^-1 b`` for a symmetric positive definite ``(6, 6)`` ``H`` (Cholesky); False if
+    ``H`` is not positive definite."""
+    L = np.zeros((6, 6))
+    for r in range(6):
+        for c in range(r + 1):
+            acc = H[r, c]
+            for k in range(c):
+                acc -= L[r, k] * L[c, k]
+            if r == c:
+                if not acc > 0.0:
+                    return False
+                L[r, r] = np.sqrt(acc)
+            else:
+                L[r, c] = acc / L[c, c]
+    y = np.empty(6)
+    for r in range(6):
+        acc = b[r]
+        for k in range(r):
+            acc -= L[r, k] * y[k]
+        y[r] = acc / L[r, r]
+    for r in range(5, -1, -1):
+        acc = y[r]
+        for k in range(r + 1, 6):
+            acc -= L[k, r] * x[k]
+        x[r] = acc / L[r, r]
+    return True
+
+
+@jit.kernel
+def _left_multiply_exp(xi: Any, T: Any) -> None:
+    """``T <- se3_exp(xi) @ T`` in place (:func:`edge.slam.geometry.se3_exp`'s formulas)."""
+    wx, wy, wz = xi[3], xi[4], xi[5]
+    theta = np.sqrt(wx * wx + wy * wy + wz * wz)
+    W = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    W2 = W @ W
+    if theta < 1e-12:
+        ra, rb = 1.0, 0.0
+    else:
+        ra, rb = np.sin(theta) / theta, (1.0 - np.cos(theta)) / (theta * theta)
+    if theta < 1e-10:
+        va, vb = 0.5, 0.0
+    else:
+        va, vb = (1.0 - np.cos(theta)) / theta**2, (theta - np.sin(theta)) / theta**3
+    E = np.eye(4)
+    for r in range(3):
+        for c in range(3):
+            E[r, c] += ra * W[r, c] + rb * W2[r, c]
+        E[r, 3] = 0.0
+        for c in range(3):
+            v = (1.0 if r == c else 0.0) + va * W[r, c] + vb * W2[r, c]
+            E[r, 3] += v * xi[c]
+    out = E @ T
+    T[:, :] = out
+
+
+@jit.kernel
+def _chi2_labels(T: Any, pw: Any, uv: Any, u_right: Any, stereo: Any, isig: Any, th: Any,
+                 cam: Any, chi2: Any, inlier: Any) -> int:
+    """:func:`edge_chi2` and the chi-square test of every match; returns the inlier count."""
+    fx, fy, cx, cy, bf = cam[0], cam[1], cam[2], cam[3], cam[4]
+    count = 0
+    for i in range(pw.shape[0]):
+        px, py, pz = pw[i, 0], pw[i, 1], pw[i, 2]
+        z = T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3]
+        front = z > MIN_DEPTH_M
+        inv_z = 1.0 / (z if front else MIN_DEPTH_M)
+        u = fx * (T[0, 0] * px + T[0, 1] * py + T[0, 2] * pz + T[0, 3]) * inv_z + cx
+        v = fy * (T[1, 0] * px + T[1, 1] * py + T[1, 2] * pz + T[1, 3]) * inv_z + cy
+        du = uv[i, 0] - u
+        dv = uv[i, 1] - v
+        er = u_right[i] - (u - bf * inv_z) if stereo[i] else 0.0
+        chi2[i] = (du * du + dv * dv + er * er) * isig[i]
+        inlier[i] = front and chi2[i] <= th[i]
+        if inlier[i]:
+            count += 1
+    return count
+
+
+@jit.kernel
+def _optimize_pose_kernel(T: Any, pw: Any, uv: Any, u_right: Any, stereo: Any, isig: Any,
+                          th: Any, rounds: int, iterations: int, cam: Any, inlier: Any,
+                          chi2: Any) -> None:
+    """:func:`optimize_pose`'s rounds and iterations on ``T`` (in place); fills ``inlier`` and
+    ``chi2``."""
+    n = pw.shape[0]
+    H = np.empty((6, 6))
+    g = np.empty(6)
+    dx = np.empty(6)
+    z = np.empty(n)
+    inlier[:] = True
+    for rnd in range(rounds):
+        robust = rnd < rounds - 1
+        for _ in range(iterations):
+            n_front = _normal_equations_kernel(T, pw, uv, u_right, stereo, isig, th, robust,
+                                               inlier, cam, H, g, z)
+            if n_front < MIN_EDGES:
+                break
+            for d in range(6):
+                H[d, d] *= 1.0 + 1e-6
+                H[d, d] += 1e-9
+            if not _solve_spd6(H, -g, dx):
+                break
+            _left_multiply_exp(dx, T)
+            if dx[0] ** 2 + dx[1] ** 2 + dx[2] ** 2 + dx[3] ** 2 + dx[4] ** 2 + dx[5] ** 2 < 1e-10:
+                break
+        if _chi2_labels(T, pw, uv, u_right, stereo, isig, th, cam, chi2, inlier) < MIN_EDGES:
+            break
+
+
+def _camera_row(cam: RectifiedCamera) -> F64:
+    return np.array([cam.fx, cam.fy, cam.cx, cam.cy, cam.bf])
 
 
 def _normal_equations(
@@ -180,18 +310,18 @@ def _normal_equations(
 ) -> tuple[F64, F64, int]:
     """Gauss-Newton normal equations ``H dx = -g`` of the weighted (robust when ``delta2``
     is given: Huber with ``delta^2 = delta2``) reprojection error at ``T``; see
-    :func:`_normal_equations_numpy`. Compiled when numba is there and every point is in front
-    (nearly always), numpy's otherwise."""
-    if jit.AVAILABLE:
-        H = np.empty((6, 6))
-        g = np.empty(6)
-        n = _normal_equations_kernel(
-            np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), pw_t, uv_t,
-            u_right, stereo, inv_sigma2, inv_sigma2 if delta2 is None else delta2,
-            delta2 is not None, np.array([cam.fx, cam.fy, cam.cx, cam.cy, cam.bf]), H, g)
-        if n >= 0:
-            return H, g, int(n)
-    return _normal_equations_numpy(T, pw_t, uv_t, u_right, stereo, inv_sigma2, delta2, cam)
+    :func:`_normal_equations_numpy` (compiled when numba is there)."""
+    if not jit.AVAILABLE:
+        return _normal_equations_numpy(T, pw_t, uv_t, u_right, stereo, inv_sigma2, delta2, cam)
+    n = pw_t.shape[1]
+    H = np.empty((6, 6))
+    g = np.empty(6)
+    n_front = _normal_equations_kernel(
+        np.ascontiguousarray(T, np.float64), np.ascontiguousarray(pw_t.T),
+        np.ascontiguousarray(uv_t.T), u_right, stereo, inv_sigma2,
+        inv_sigma2 if delta2 is None else delta2, delta2 is not None, np.ones(n, bool),
+        _camera_row(cam), H, g, np.empty(n))
+    return H, g, int(n_front)
 
 
 def _normal_equations_numpy(
@@ -297,6 +427,15 @@ def optimize_pose(
         chi2, front = edge_chi2(T, obs, cam)
         inlier = (chi2 <= th) & front
         return PoseResult(T, inlier, chi2, int(inlier.sum()))
+    if jit.AVAILABLE:
+        inlier = np.ones(n, dtype=bool)
+        chi2 = np.zeros(n)
+        _optimize_pose_kernel(T, np.ascontiguousarray(obs.points_world, np.float64),
+                              np.ascontiguousarray(obs.uv, np.float64),
+                              np.asarray(obs.u_right, np.float64), stereo,
+                              np.asarray(obs.inv_sigma2, np.float64), th, rounds, iterations,
+                              _camera_row(cam), inlier, chi2)
+        return PoseResult(orthonormalize(T), inlier, chi2, int(inlier.sum()))
     inlier = np.ones(n, dtype=bool)
     chi2 = np.zeros(n)
     for rnd in range(rounds):
