@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from edge.errors import EdgeError
+from edge.features import rbrief, stereo_match
 from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbConfig
 from edge.features.stereo_match import StereoMatchConfig
@@ -186,6 +187,8 @@ class FrontendPool:
         self.workers = workers
         self.camera = camera
         n_slots = slots if slots is not None else 2 * workers + 2
+        rbrief.warm_up()  # compiled here once (a first run), then loaded by every worker
+        stereo_match.warm_up()
         self._frames = SharedFrames(n_slots, camera.height, camera.width)
         assert self._frames.path is not None
         self._free: queue.Queue[int] = queue.Queue()

@@ -189,7 +189,9 @@ def _moments(image: Any, xs: Any, ys: Any, umax: Any, out: Any) -> None:
 
 
 def warm_up() -> None:
-    """Import numba and load the kernels now (a worker before its first frame)."""
+    """Import numba and load (or compile) the kernels now: an extractor before its first image;
+    a process that starts front-end workers, first, so that they load them from numba's cache
+    instead of all compiling them at once."""
     if jit.AVAILABLE:
         img = np.zeros((48, 48), np.uint8)
         rbrief(img, np.full((1, 2), 24, np.float32), np.zeros(1, np.float32))

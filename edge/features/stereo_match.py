@@ -326,6 +326,15 @@ def _zero_mean_ssd_kernel(flat_l: Any, flat_r: Any, start_l: Any, start_r: Any, 
             cost[i, o] = max(n_ssd, 0.0) / n
 
 
+def warm_up() -> None:
+    """Load (or compile) the window-cost kernel now: a process that starts workers does it
+    first, so that they load it from numba's cache instead of all compiling it at once."""
+    if jit.AVAILABLE:
+        flat = np.zeros(64 * 64, np.uint8)
+        one = np.zeros(1, np.int64)
+        _zero_mean_ssd_kernel(flat, flat, one, one, one + 64, 11, np.empty((1, 11)))
+
+
 def _rows(flat: NDArray[np.uint8], width: int) -> NDArray[np.uint8]:
     """Read-only ``(len(flat) - width + 1, width)`` view: row ``i`` is ``flat[i : i + width]``."""
     return as_strided(flat, (flat.size - width + 1, width), (flat.strides[0],) * 2,

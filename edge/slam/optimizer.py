@@ -19,6 +19,7 @@ matrix product. The two agree to rounding (tested).
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -129,7 +130,7 @@ def _normal_equations_kernel(T: Any, pw: Any, uv: Any, u_right: Any, stereo: Any
                 ahead[n_ahead] = z[i]
                 n_ahead += 1
         if n_ahead > 0:
-            z_cut = max(MIN_DEPTH_M, MIN_DEPTH_OF_MEDIAN * np.median(ahead[:n_ahead]))
+            z_cut = max(MIN_DEPTH_M, MIN_DEPTH_OF_MEDIAN * _median(ahead[:n_ahead]))
     acc = np.zeros(27)  # the 21 entries of H's upper triangle, then g
     j = np.empty(6)
     n_front = 0
@@ -223,27 +224,77 @@ def _solve_spd6(H: Any, b: Any, x: Any) -> bool:
 def _left_multiply_exp(xi: Any, T: Any) -> None:
     """``T <- se3_exp(xi) @ T`` in place (:func:`edge.slam.geometry.se3_exp`'s formulas)."""
     wx, wy, wz = xi[3], xi[4], xi[5]
-    theta = np.sqrt(wx * wx + wy * wy + wz * wz)
-    W = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
-    W2 = W @ W
+    theta = math.sqrt(wx * wx + wy * wy + wz * wz)
     if theta < 1e-12:
         ra, rb = 1.0, 0.0
     else:
-        ra, rb = np.sin(theta) / theta, (1.0 - np.cos(theta)) / (theta * theta)
+        ra, rb = math.sin(theta) / theta, (1.0 - math.cos(theta)) / (theta * theta)
     if theta < 1e-10:
         va, vb = 0.5, 0.0
     else:
-        va, vb = (1.0 - np.cos(theta)) / theta**2, (theta - np.sin(theta)) / theta**3
-    E = np.eye(4)
+        va = (1.0 - math.cos(theta)) / theta**2
+        vb = (theta - math.sin(theta)) / theta**3
+    W = np.zeros((3, 3))
+    W[0, 1] = -wz
+    W[0, 2] = wy
+    W[1, 0] = wz
+    W[1, 2] = -wx
+    W[2, 0] = -wy
+    W[2, 1] = wx
+    E = np.zeros((3, 4))  # the top rows of se3_exp(xi)
     for r in range(3):
         for c in range(3):
-            E[r, c] += ra * W[r, c] + rb * W2[r, c]
-        E[r, 3] = 0.0
-        for c in range(3):
-            v = (1.0 if r == c else 0.0) + va * W[r, c] + vb * W2[r, c]
-            E[r, 3] += v * xi[c]
-    out = E @ T
-    T[:, :] = out
+            w2 = W[r, 0] * W[0, c] + W[r, 1] * W[1, c] + W[r, 2] * W[2, c]
+            eye = 1.0 if r == c else 0.0
+            E[r, c] = eye + ra * W[r, c] + rb * w2
+            E[r, 3] += (eye + va * W[r, c] + vb * w2) * xi[c]
+    out = np.zeros((3, 4))
+    for r in range(3):
+        for c in range(4):
+            acc = E[r, 3] if c == 3 else 0.0
+            for k in range(3):
+                acc += E[r, k] * T[k, c]
+            out[r, c] = acc
+    for r in range(3):
+        for c in range(4):
+            T[r, c] = out[r, c]
+
+
+@jit.kernel
+def _select(a: Any, k: int) -> float:
+    """The ``k``-th smallest value of ``a`` (reordered in place; quickselect)."""
+    lo, hi = 0, a.shape[0] - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                tmp = a[i]
+                a[i] = a[j]
+                a[j] = tmp
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return float(a[k])
+
+
+@jit.kernel
+def _median(a: Any) -> float:
+    """The median of ``a`` (reordered in place) as ``np.median`` gives it: the middle value, or
+    the mean of the two middle ones (numba's own ``np.median`` takes seconds to compile)."""
+    n = a.shape[0]
+    if n % 2:
+        return _select(a, n // 2)
+    return 0.5 * (_select(a, n // 2 - 1) + _select(a, n // 2))
 
 
 @jit.kernel

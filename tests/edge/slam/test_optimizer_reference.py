@@ -79,3 +79,12 @@ def test_optimize_pose_equals_the_reference(seed: int, rounds: int) -> None:
     assert res.n_inliers == ref.n_inliers
     np.testing.assert_allclose(res.T_cam_world, ref.T_cam_world, rtol=0, atol=1e-10)
     np.testing.assert_allclose(res.chi2, ref.chi2, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 50, 51])
+def test_the_kernels_median_is_numpys(n: int) -> None:
+    from edge.slam.optimizer import _median
+
+    rng = np.random.default_rng(n)
+    for values in (rng.normal(size=n), rng.integers(0, 4, n).astype(np.float64)):  # ties too
+        assert _median(values.copy()) == np.median(values)
