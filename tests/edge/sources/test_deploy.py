@@ -55,3 +55,14 @@ def test_example_calibration_is_valid_for_the_default_mode() -> None:
                                            DEFAULT_MODE)
     assert calib.left.size == DEFAULT_MODE.eye_size
     assert abs(calib.baseline_m - 0.12) < 1e-12 and rect is None
+
+
+def test_the_unit_gives_numba_a_writable_cache_and_lets_it_map_compiled_code() -> None:
+    # ProtectSystem=strict makes the install read-only and ProtectHome hides ~/.cache: without a
+    # cache directory under the state directory every start compiles the kernels again
+    s = unit_settings()
+    env = dict(v.split("=", 1) for v in [s.get("Environment", "")] if "=" in v)
+    cache = env.get("NUMBA_CACHE_DIR", "")
+    assert cache.startswith(s["ReadWritePaths"] + "/")
+    assert cache.startswith("/var/lib/" + s["StateDirectory"] + "/")
+    assert s.get("MemoryDenyWriteExecute", "no") == "no"  # numba's kernels are executable maps
