@@ -1,12 +1,15 @@
 """Compiled kernels, on demand: numba where it is installed, the callers' numpy code where not.
 
-A few inner loops of the runtime are compiled with numba (ORB's descriptors and orientation
-moments in :mod:`edge.features.rbrief`, the pose optimiser's normal equations in
-:mod:`edge.slam.optimizer`). numba is imported, and each kernel compiled or loaded from numba's
-cache next to its source file, on the kernel's first call: about 0.4 s of CPU for numba and
-0.1-0.5 s per kernel in a process, so a process that never runs a kernel pays nothing.
+A few inner loops of the runtime are compiled with numba: ORB's descriptors
+(:mod:`edge.features.rbrief`), the stereo window costs (:mod:`edge.features.stereo_match`), the
+projection search (:mod:`edge.slam.matching`) and the pose optimisation
+(:mod:`edge.slam.optimizer`). numba is imported, and each kernel compiled or loaded from numba's
+cache next to its source file, on the kernel's first call: about 0.3 s of CPU for numba and up
+to 0.3 s per kernel from the cache (0.5-3 s to compile one), so a process that never runs a
+kernel pays nothing.
 
-Every kernel has a numpy or OpenCV twin that gives the same result (the tests compare them);
+Every kernel has a numpy or OpenCV twin that gives the same result (the tests compare them;
+the pose optimiser's to rounding);
 :data:`AVAILABLE` says which one runs. ``EDGE_NO_JIT=1`` in the environment turns the kernels
 off (to compare, or where numba misbehaves).
 """

@@ -134,8 +134,8 @@ class OrbConfig:
     fast_high: int = 20
     fast_low: int = 7
     cell_px: float = 30.0
-    #: orientation and descriptors by :mod:`edge.features.rbrief`'s compiled kernels when numba
-    #: is installed (the same output as OpenCV's ``ORB.compute``, about 4x cheaper)
+    #: descriptors by :mod:`edge.features.rbrief`'s compiled kernel when numba is installed
+    #: (the same output as OpenCV's ``ORB.compute``, under half its cost)
     compiled: bool = True
 
 
@@ -364,8 +364,7 @@ class OrbExtractor:
         compiled = self.config.compiled and jit.AVAILABLE
         for lvl in np.unique(level).tolist():
             a, b = int(bounds[lvl]), int(bounds[lvl + 1])
-            angle[a:b] = intensity_centroid_angle(pyramid.levels[lvl], xi[a:b], yi[a:b],
-                                                  compiled=compiled)
+            angle[a:b] = intensity_centroid_angle(pyramid.levels[lvl], xi[a:b], yi[a:b])
         t1 = time.thread_time()
         self.stats.orient_ms = (t1 - t0) * 1e3
         if compiled:

@@ -12,8 +12,6 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
-from edge import jit
-from edge.features import rbrief
 from edge.types import GrayImage
 
 #: Radius of the intensity-centroid disc (ORB's half patch size).
@@ -33,22 +31,16 @@ _WEIGHTS = _disc_weights(HALF_PATCH)
 
 
 def intensity_centroid_angle(
-    image: GrayImage, x: NDArray[np.intp], y: NDArray[np.intp], radius: int = HALF_PATCH,
-    compiled: bool = True,
+    image: GrayImage, x: NDArray[np.intp], y: NDArray[np.intp], radius: int = HALF_PATCH
 ) -> NDArray[np.float32]:
     """Orientation (degrees, ``[0, 360)``) of the intensity centroid around integer pixels.
 
     ``image`` is uint8 ``(h, w)``; ``x``, ``y`` are ``(n,)`` integer pixel positions at least
     ``radius`` from the border. The angle is ``atan2(m01, m10)`` with ``v`` pointing down, the
-    convention of OpenCV's ORB descriptors. ``compiled``: the moments summed by
-    :func:`edge.features.rbrief.centroid_moments` where numba is installed (the same integers
-    as the float32 product here, several times cheaper).
+    convention of OpenCV's ORB descriptors.
     """
     if x.size == 0:
         return np.zeros(0, np.float32)
-    if compiled and jit.AVAILABLE:
-        m = rbrief.centroid_moments(image, x, y, radius)
-        return np.mod(np.degrees(np.arctan2(m[:, 1], m[:, 0])), 360.0).astype(np.float32)
     weights = _WEIGHTS if radius == HALF_PATCH else _disc_weights(radius)
     k = 2 * radius + 1
     h, w = image.shape

@@ -1,4 +1,4 @@
-"""ORB's descriptor (rBRIEF) and its orientation moments, compiled with numba: bit for bit OpenCV.
+"""ORB's descriptor (rBRIEF), compiled with numba: bit for bit OpenCV's.
 
 ``cv2.ORB.compute`` costs about 2.3 us per keypoint on top of blurring the whole level (issue 10:
 at 1280x720, 3000 keypoints, it was half of an image's extraction). The same descriptor here:
@@ -13,8 +13,8 @@ at 1280x720, 3000 keypoints, it was half of an image's extraction). The same des
 
 :data:`ORB_PAIRS` was recovered from ``cv2.ORB.compute`` by probing it with random images
 (``python -m bench.orb_pattern_probe`` rebuilds and checks it); the tests compare every
-descriptor with OpenCV's. The intensity-centroid moments of :mod:`edge.features.orientation`
-are summed here too, in integers (the same values as its float32 product).
+descriptor with OpenCV's. (The orientation moments were compiled too and dropped: in the
+extractor, where the level has left the cache, they cost what numpy's product does.)
 
 Without numba (a platform with no wheel, or ``EDGE_NO_JIT=1``: :data:`edge.jit.AVAILABLE`) the
 callers keep OpenCV's and numpy's code, which give the same output. The kernels are compiled or
@@ -158,36 +158,6 @@ def _rbrief(blurred: Any, xs: Any, ys: Any, angles: Any, points: Any, out: Any) 
             out[k, byte] = v
 
 
-@jit.kernel
-def _moments(image: Any, xs: Any, ys: Any, umax: Any, out: Any) -> None:
-    """See :func:`centroid_moments`."""
-    # rows v and -v together: m10 takes their sum, m01 their difference (OpenCV's IC_Angle)
-    radius = umax.shape[0] - 1
-    for k in range(xs.shape[0]):
-        x = xs[k]
-        y = ys[k]
-        mid = image[y, x - radius:x + radius + 1]
-        m10 = 0
-        for i in range(2 * radius + 1):
-            m10 += (i - radius) * np.int32(mid[i])
-        m01 = 0
-        for v in range(1, radius + 1):
-            span = umax[v]
-            down = image[y + v, x - span:x + span + 1]
-            up = image[y - v, x - span:x + span + 1]
-            row_diff = np.int32(0)
-            row_mom = np.int32(0)
-            for i in range(2 * span + 1):
-                a = np.int32(down[i])
-                b = np.int32(up[i])
-                row_diff += a - b
-                row_mom += np.int32(i - span) * (a + b)
-            m10 += int(row_mom)
-            m01 += v * int(row_diff)
-        out[k, 0] = m10
-        out[k, 1] = m01
-
-
 def warm_up() -> None:
     """Import numba and load (or compile) the kernels now: an extractor before its first image;
     a process that starts front-end workers, first, so that they load them from numba's cache
@@ -195,15 +165,6 @@ def warm_up() -> None:
     if jit.AVAILABLE:
         img = np.zeros((48, 48), np.uint8)
         rbrief(img, np.full((1, 2), 24, np.float32), np.zeros(1, np.float32))
-        centroid_moments(img, np.array([24]), np.array([24]), 15)
-
-
-def _disc_half_widths(radius: int) -> NDArray[np.int64]:
-    """``u_max(|v|)`` of the disc ``u*u + v*v <= r*r + r`` (the disc of orientation.py)."""
-    v = np.arange(radius + 1)
-    u = np.arange(radius + 1)
-    inside = u[None, :] ** 2 + v[:, None] ** 2 <= radius * radius + radius
-    return np.asarray(inside.sum(axis=1) - 1, np.int64)
 
 
 def rbrief(blurred: GrayImage, xy: NDArray[np.float32],
@@ -218,15 +179,3 @@ def rbrief(blurred: GrayImage, xy: NDArray[np.float32],
                 np.ascontiguousarray(xy[:, 1], np.float32),
                 np.ascontiguousarray(angle, np.float32), _POINTS, out)
     return out
-
-
-def centroid_moments(image: GrayImage, x: NDArray[np.intp], y: NDArray[np.intp],
-                     radius: int) -> NDArray[np.float32]:
-    """``(n, 2)`` float32 ``m10, m01`` over the disc of ``radius`` around integer pixels."""
-    if not jit.AVAILABLE:
-        raise RuntimeError("edge.features.rbrief needs numba")
-    out = np.empty((x.shape[0], 2), np.int64)
-    if x.shape[0]:
-        _moments(np.ascontiguousarray(image), np.asarray(x, np.int64),
-                 np.asarray(y, np.int64), _disc_half_widths(radius), out)
-    return out.astype(np.float32)

@@ -1,4 +1,4 @@
-"""The compiled ORB descriptor and orientation moments against OpenCV's and numpy's."""
+"""The compiled ORB descriptor against OpenCV's."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import pytest
 from edge import jit
 from edge.features import rbrief
 from edge.features.orb import EDGE_PX, OrbConfig, OrbExtractor
-from edge.features.orientation import intensity_centroid_angle
 from edge.features.pyramid import build_pyramid
 from tests.edge.features.synthetic import textured
 
@@ -47,15 +46,6 @@ def test_descriptors_equal_opencvs_at_any_angle_and_next_to_the_border(noise: fl
         want = _opencv_descriptors(level, xy, angle)
         got = rbrief.rbrief(rbrief.descriptor_blur(level), xy, angle)
         np.testing.assert_array_equal(got, want)
-
-
-def test_orientation_moments_equal_numpys() -> None:
-    img = textured(200, 260, seed=9)
-    rng = np.random.default_rng(2)
-    x = rng.integers(15, 260 - 15, 500)
-    y = rng.integers(15, 200 - 15, 500)
-    np.testing.assert_array_equal(intensity_centroid_angle(img, x, y),
-                                  intensity_centroid_angle(img, x, y, compiled=False))
 
 
 @pytest.mark.parametrize("size", [(480, 752), (720, 1280)])
