@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import platform
+
 import cv2
 import numpy as np
 import pytest
@@ -45,7 +47,13 @@ def test_descriptors_equal_opencvs_at_any_angle_and_next_to_the_border(noise: fl
         angle[80:120] = rng.integers(0, 8, 40) * 45.0  # exact multiples: rounding ties
         want = _opencv_descriptors(level, xy, angle)
         got = rbrief.rbrief(rbrief.descriptor_blur(level), xy, angle)
-        np.testing.assert_array_equal(got, want)
+        if platform.machine() in ("x86_64", "AMD64"):
+            np.testing.assert_array_equal(got, want)
+        else:
+            # an OpenCV built with fused multiply-adds (aarch64 compilers contract by default)
+            # may round a rotated pattern point the other way, now and then: a bit or two
+            differing = np.unpackbits(got ^ want, axis=1).sum(axis=1)
+            assert (differing == 0).mean() >= 0.99 and differing.max() <= 4
 
 
 @pytest.mark.parametrize("size", [(480, 752), (720, 1280)])
