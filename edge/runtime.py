@@ -38,6 +38,7 @@ from edge.mask.base import MaskProvider, NullMask
 from edge.native_tuning import keep_freed_memory, limit_blas_threads
 from edge.publish.base import NullPublisher, Publisher
 from edge.record.outlier_log import OutlierLogWriter
+from edge.slam import matching, optimizer
 from edge.slam.frame import Frame
 from edge.slam.local_ba import LocalBundleAdjuster
 from edge.slam.local_mapping import LocalMapping, MappingConfig
@@ -234,6 +235,9 @@ class EdgeRuntime:
             TrackingConfig(mono=config.mono, fps=config.fps,
                            check_new_point_motion=config.check_new_point_motion),
         )
+        # tracking's compiled kernels loaded (a first run: compiled) now, not at the first frame
+        matching.warm_up()
+        optimizer.warm_up()
         if config.threaded_mapping:
             self.mapping.start()
         self.stats = RuntimeStats()

@@ -284,6 +284,22 @@ def search_by_projection(
     return Matches(qv[found.query].astype(np.int64), found.train, found.distance), visible
 
 
+def warm_up() -> None:
+    """Load (or, on a first run, compile) the search kernel now, before the first frame, so that
+    a camera's first frame does not wait for it."""
+    if jit.AVAILABLE:
+        rng = np.random.default_rng(0)
+        xyz = np.c_[rng.uniform(-1, 1, (8, 2)), np.full(8, 4.0)]
+        desc = rng.integers(0, 256, (8, 32), dtype=np.uint8)
+        q = ProjectionQuery(xyz, desc, np.full(8, 4.0), np.zeros(8, np.int32), None)
+        search_by_projection(np.eye(4), q, kp_xy=xyz[:, :2] * 100 + 320,
+                             kp_octave=np.zeros(8, np.int32), kp_desc=desc,
+                             kp_u_right=np.full(8, np.nan, np.float32),
+                             available=np.ones(8, bool),
+                             camera_fx_fy_cx_cy_bf=(400.0, 400.0, 320.0, 240.0, 40.0),
+                             image_size=(640, 480), radius_px=7.5)
+
+
 @jit.kernel
 def _search_kernel(xyz: Any, qdesc: Any, T: Any, ref_dist: Any, ref_octave: Any, normal: Any,
                    cam: Any,

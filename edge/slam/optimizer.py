@@ -351,6 +351,18 @@ def _optimize_pose_kernel(T: Any, pw: Any, uv: Any, u_right: Any, stereo: Any, i
             break
 
 
+def warm_up() -> None:
+    """Load (or, on a first run, compile) the optimiser's kernels now, before the first frame."""
+    if jit.AVAILABLE:
+        rng = np.random.default_rng(0)
+        n = 2 * MIN_EDGES
+        pw = np.c_[rng.uniform(-1, 1, (n, 2)), rng.uniform(3, 5, n)]
+        uv = pw[:, :2] / pw[:, 2:] * 400.0 + (320.0, 240.0)
+        ur = np.where(np.arange(n) % 2 == 0, uv[:, 0] - 40.0 / pw[:, 2], np.nan)
+        cam = RectifiedCamera(640, 480, 400.0, 400.0, 320.0, 240.0, 0.1)
+        optimize_pose(np.eye(4), PoseObservations(pw, uv, ur, np.ones(n)), cam)
+
+
 def _camera_row(cam: RectifiedCamera) -> F64:
     return np.array([cam.fx, cam.fy, cam.cx, cam.cy, cam.bf])
 

@@ -163,3 +163,20 @@ def test_a_stream_stopped_early_leaves_the_front_end_processes_usable(recording:
         assert len(list(rt.process_stream(open_replay(recording)))) == len(src)
     finally:
         rt.close()
+
+
+def test_each_kernel_is_compiled_once_for_the_types_the_runtime_gives_it(
+        recording: Path) -> None:
+    # the warm-ups before the first frame must compile what the frames then call: a second
+    # signature would be a compile (seconds) in the middle of a run
+    from edge import jit
+    from edge.features import rbrief, stereo_match
+    from edge.slam import matching, optimizer
+
+    assert jit.AVAILABLE
+    _, _, results = _run(recording, "none", None, threaded_mapping=False, frontend_processes=0)
+    assert all(r.state == TrackingState.OK for r in results)
+    kernels = {"rbrief": rbrief._rbrief, "stereo": stereo_match._zero_mean_ssd_kernel,
+               "search": matching._search_kernel, "pose": optimizer._optimize_pose_kernel}
+    for name, k in kernels.items():
+        assert len(k.signatures) == 1, (name, k.signatures)
