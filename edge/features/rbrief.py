@@ -17,9 +17,9 @@ descriptor with OpenCV's. (The orientation moments were compiled too and dropped
 extractor, where the level has left the cache, they cost what numpy's product does.)
 
 Without numba (a platform with no wheel, or ``EDGE_NO_JIT=1``: :data:`edge.jit.AVAILABLE`) the
-callers keep OpenCV's and numpy's code, which give the same output. The kernels are compiled or
-loaded on first use: a process that never extracts (the runtime's main process, with front-end
-workers) pays nothing.
+callers keep OpenCV's and numpy's code, which give the same output. The kernel is compiled or
+loaded on first use (:func:`warm_up`: an extractor's construction, and the process that starts
+front-end workers, before it starts them).
 """
 
 from __future__ import annotations
