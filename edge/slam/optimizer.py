@@ -10,10 +10,11 @@ trainer learns from. A match whose point is not in front of the camera at the cu
 is left out of that iteration's normal equations (its projection, and so its Jacobian, is
 meaningless there) and is an outlier at the end of the round.
 
-Per iteration the normal equations are summed point by point in one compiled pass
-(:func:`_normal_equations_kernel`, :mod:`edge.jit`); without numba, vectorised: the ``(6, 3n)``
-Jacobian written out column by column (no ``(n, 3, 3)`` chain rule) and ``H = J W J^T`` one
-matrix product. The two agree to rounding (tested).
+The rounds and iterations run compiled (:func:`_optimize_pose_kernel`, :mod:`edge.jit`: the
+normal equations summed point by point, a 6x6 Cholesky solve). Without numba they run here in
+numpy, vectorised: per iteration the ``(6, 3n)`` Jacobian written out column by column (no
+``(n, 3, 3)`` chain rule) and ``H = J W J^T`` one matrix product. The two agree to rounding
+(tested).
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ def _depth_ok(z: F64) -> NDArray[np.bool_]:
 def _normal_equations_kernel(T: Any, pw: Any, uv: Any, u_right: Any, stereo: Any, w_in: Any,
                              delta2: Any, robust: bool, use: Any, cam: Any, H: Any, g: Any,
                              z: Any) -> int:
-    """:func:`_normal_equations_numpy` over the points ``use`` selects, in one pass: ``pw``
+    """:func:`_normal_equations` over the points ``use`` selects, in one pass: ``pw``
     ``(n, 3)``, ``uv`` ``(n, 2)``, ``cam`` ``fx, fy, cx, cy, bf``; fills ``H`` ``(6, 6)``, ``g``
     ``(6,)`` (``z`` ``(n,)`` is scratch) and returns how many points are in front
     (:func:`_depth_ok`'s rule)."""
@@ -368,26 +369,6 @@ def _camera_row(cam: RectifiedCamera) -> F64:
 
 
 def _normal_equations(
-    T: F64, pw_t: F64, uv_t: F64, u_right: F64, stereo: NDArray[np.bool_], inv_sigma2: F64,
-    delta2: F64 | None, cam: RectifiedCamera,
-) -> tuple[F64, F64, int]:
-    """Gauss-Newton normal equations ``H dx = -g`` of the weighted (robust when ``delta2``
-    is given: Huber with ``delta^2 = delta2``) reprojection error at ``T``; see
-    :func:`_normal_equations_numpy` (compiled when numba is there)."""
-    if not jit.AVAILABLE:
-        return _normal_equations_numpy(T, pw_t, uv_t, u_right, stereo, inv_sigma2, delta2, cam)
-    n = pw_t.shape[1]
-    H = np.empty((6, 6))
-    g = np.empty(6)
-    n_front = _normal_equations_kernel(
-        np.ascontiguousarray(T, np.float64), np.ascontiguousarray(pw_t.T),
-        np.ascontiguousarray(uv_t.T), u_right, stereo, inv_sigma2,
-        inv_sigma2 if delta2 is None else delta2, delta2 is not None, np.ones(n, bool),
-        _camera_row(cam), H, g, np.empty(n))
-    return H, g, int(n_front)
-
-
-def _normal_equations_numpy(
     T: F64, pw_t: F64, uv_t: F64, u_right: F64, stereo: NDArray[np.bool_], inv_sigma2: F64,
     delta2: F64 | None, cam: RectifiedCamera,
 ) -> tuple[F64, F64, int]:

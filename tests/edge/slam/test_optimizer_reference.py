@@ -14,7 +14,9 @@ from edge.slam.optimizer import (
     CHI2_MONO,
     CHI2_STEREO,
     PoseObservations,
+    _camera_row,
     _normal_equations,
+    _normal_equations_kernel,
     optimize_pose,
 )
 from tests.edge.slam.pose_reference import normal_equations_reference, optimize_pose_reference
@@ -51,27 +53,35 @@ def _problem(seed: int, n: int = 600, behind: int = 0, near: int = 0):
 @pytest.mark.parametrize("robust", [True, False])
 @pytest.mark.parametrize(("behind", "near"), [(0, 0), (20, 0), (0, 15), (30, 30)])
 def test_normal_equations_equal_the_chain_rule_ones(robust: bool, behind: int, near: int,
-                                                    compiled: bool,
-                                                    monkeypatch: pytest.MonkeyPatch) -> None:
-    # compiled: numba's one-pass kernel (it hands points behind the camera to numpy's path)
+                                                    compiled: bool) -> None:
+    # compiled: the kernel the compiled optimiser sums them with (the depth rule included)
     assert jit.AVAILABLE
-    monkeypatch.setattr(jit, "AVAILABLE", compiled)
     T0, obs = _problem(7 + behind + near, behind=behind, near=near)
     stereo = np.isfinite(obs.u_right)
     th = np.where(stereo, CHI2_STEREO, CHI2_MONO)
     H_ref, g_ref, n_front_ref = normal_equations_reference(T0, obs, stereo,
                                                            th if robust else None, CAM)
-    H, g, n_front = _normal_equations(
-        T0, np.ascontiguousarray(obs.points_world.T), np.ascontiguousarray(obs.uv.T),
-        obs.u_right, stereo, obs.inv_sigma2, th if robust else None, CAM)
+    if compiled:
+        n = len(obs)
+        H, g = np.empty((6, 6)), np.empty(6)
+        n_front = _normal_equations_kernel(
+            T0, obs.points_world, obs.uv, obs.u_right, stereo, obs.inv_sigma2, th, robust,
+            np.ones(n, bool), _camera_row(CAM), H, g, np.empty(n))
+    else:
+        H, g, n_front = _normal_equations(
+            T0, np.ascontiguousarray(obs.points_world.T), np.ascontiguousarray(obs.uv.T),
+            obs.u_right, stereo, obs.inv_sigma2, th if robust else None, CAM)
     assert n_front == n_front_ref
     np.testing.assert_allclose(H, H_ref, rtol=1e-12, atol=1e-9 * np.abs(H_ref).max())
     np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-9 * np.abs(g_ref).max())
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("rounds", [2, 4])
-def test_optimize_pose_equals_the_reference(seed: int, rounds: int) -> None:
+def test_optimize_pose_equals_the_reference(seed: int, rounds: int, compiled: bool,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(jit, "AVAILABLE", compiled)  # False: numpy's loop, numba's twin
     T0, obs = _problem(seed, behind=10 * (seed % 2), near=5 * (seed % 3))
     ref = optimize_pose_reference(T0, obs, CAM, rounds=rounds)
     res = optimize_pose(T0, obs, CAM, rounds=rounds)
