@@ -2,8 +2,8 @@
 
 The graph follows docs/mask_model.md: ``image (1,1,H,W)`` float32 normalised grey ->
 ``prob_dynamic (1,1,H,W)``. int8 is onnxruntime's static quantisation in the QDQ format
-(S8S8, per-channel weights; ``quant_pre_process`` first), calibrated on frames the network was
-trained on. Both files are written next to each other, then the manifest — each by rename, so an
+(U8S8: uint8 activations, int8 per-channel weights with ``reduce_range``; ``quant_pre_process``
+first), calibrated on frames the network was trained on. Both files are written next to each other, then the manifest — each by rename, so an
 interrupted export leaves either the old model or the new one, never half of one.
 """
 
@@ -65,7 +65,14 @@ def calibration_tensors(images: Sequence[U8], p: TrainParams, n: int = 32
 
 
 def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None:
-    """Statically quantise ``fp32`` into ``out`` (QDQ, S8S8, per-channel)."""
+    """Statically quantise ``fp32`` into ``out`` (QDQ, U8S8, per-channel, ``reduce_range``).
+
+    uint8 activations, not the quantiser's default int8: ONNX Runtime's x86 convolutions take
+    uint8 activations with int8 weights, and with int8 activations about a third of this
+    network's convolutions stayed in float, with a quantise/dequantise pair around each. On the
+    AVX2 EPYC here U8S8 ran at 0.73x fp32's time and S8S8 at 1.14x, with the same masks
+    (BENCHMARKS.md, 2026-12-21, fifth sitting). ``reduce_range`` (7-bit weights) keeps the
+    products from saturating on CPUs without VNNI (REFERENCE.md section 7)."""
     from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
@@ -76,7 +83,7 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
         with _quiet_root_logger():  # the quantiser logs each shared bias it copies, at INFO
             quantize_static(str(pre), str(tmp), _Calibration(calib),
                             quant_format=QuantFormat.QDQ, per_channel=True, reduce_range=True,
-                            activation_type=QuantType.QInt8, weight_type=QuantType.QInt8)
+                            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
         os.replace(tmp, out)
 
 

@@ -136,6 +136,32 @@ def test_onnx_matches_pytorch_and_int8_matches_fp32(trained: tuple[object, Path,
     assert int8.stat().st_size < fp32.stat().st_size
 
 
+def test_every_convolution_of_the_int8_network_runs_in_int8(trained: tuple[object, Path, Path],
+                                                            tmp_path: Path) -> None:
+    """What ONNX Runtime makes of the int8 file: no convolution left in float (with int8
+    activations, the depthwise ones were, each between a dequantise and a quantise, and the
+    int8 network ran slower than fp32 on an AVX2 CPU)."""
+    import collections
+
+    import onnx
+    import onnxruntime as ort
+
+    from edge.mask.model import session_options
+
+    _, fp32, int8 = trained
+    counts = {}
+    for name, path in (("fp32", fp32), ("int8", int8)):
+        so = session_options(1)
+        so.optimized_model_filepath = str(tmp_path / f"{name}.optimised.onnx")
+        ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        graph = onnx.load(so.optimized_model_filepath).graph
+        counts[name] = collections.Counter(n.op_type for n in graph.node)
+    n_conv = counts["fp32"]["Conv"]
+    assert n_conv > 20  # the network's own convolutions, depthwise ones among them
+    assert counts["int8"]["QLinearConv"] == n_conv, counts["int8"]
+    assert counts["int8"]["Conv"] == 0, counts["int8"]
+
+
 def test_manifest_follows_the_contract(trained: tuple[object, Path, Path]) -> None:
     _, fp32, int8 = trained
     man = manifest("m", fp32, int8, P, 0.5, {"recordings": []}, {}, {"fp32": 1.0})
