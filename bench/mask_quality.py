@@ -62,13 +62,14 @@ def _moving_flags(seq: Path, n: int) -> list[bool]:
 
 def measure(seq: Path, spec: str, precision: str = "auto", margin: float = 0.0) -> MaskQuality:
     """Run mask ``spec`` over ``seq`` and compare every frame with its ground-truth mask (the
-    provider's own masks: ``margin`` 0, not the runtime's default margin for networks)."""
+    provider's own masks: ``margin`` 0 and a network's own threshold, not the stereo SLAM's
+    defaults for networks)."""
     import time
 
     with open_replay(seq) as src:
         rect = Rectifier(src.calibration, src.rectification)
         choice = open_mask(spec, recording=seq, camera=rect.camera, precision=precision,
-                           margin=margin)
+                           margin=margin, threshold="model")
         inter = union = inter_mv = union_mv = 0
         fp: list[float] = []
         n = 0

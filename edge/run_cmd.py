@@ -285,7 +285,8 @@ def run(args: argparse.Namespace) -> int:
         cam = rectifier.camera
         masks = open_mask(args.mask, recording=args.replay, camera=cam,
                           precision=args.mask_precision, threads=args.mask_threads,
-                          margin=args.mask_margin, every=args.mask_every, mono=args.mono)
+                          margin=args.mask_margin, every=args.mask_every, mono=args.mono,
+                          threshold=args.mask_threshold)
         publisher = publisher_from_args(args)
         stack.callback(publisher.close)
         recorder = recorder_from_args(args, source)

@@ -3,8 +3,9 @@
 The graph follows docs/mask_model.md: ``image (1,1,H,W)`` float32 normalised grey ->
 ``prob_dynamic (1,1,H,W)``. int8 is onnxruntime's static quantisation in the QDQ format
 (U8S8: uint8 activations, int8 per-channel weights with ``reduce_range``; ``quant_pre_process``
-first), calibrated on frames the network was trained on. Both files are written next to each other, then the manifest — each by rename, so an
-interrupted export leaves either the old model or the new one, never half of one.
+first), calibrated on frames the network was trained on. Both files are written next to each
+other, then the manifest — each by rename, so an interrupted export leaves either the old model
+or the new one, never half of one.
 """
 
 from __future__ import annotations

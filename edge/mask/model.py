@@ -8,7 +8,8 @@ The contract is docs/mask_model.md (``edge.mask-model/1``). Per frame:
 2. **infer**: one ``session.run`` (ONNX Runtime releases the GIL while it runs, so ORB
    extraction proceeds in the other threads meanwhile);
 3. **out**: ``prob_dynamic`` ``(1, 1, H, W)`` is resized to ``w x h`` (``cv2.INTER_LINEAR``)
-   and thresholded, ``prob > threshold`` = dynamic.
+   and thresholded, ``prob > threshold`` = dynamic (the manifest's threshold unless the SLAM
+   asks for its own, :mod:`edge.mask.drop_threshold`).
 
 At start-up everything is checked before the first frame: the manifest
 (:func:`edge.mask.manifest.load_manifest`), that ONNX Runtime loads every file, that the
@@ -34,6 +35,7 @@ import onnxruntime as ort
 from numpy.typing import NDArray
 
 from edge.errors import ModelError
+from edge.mask.drop_threshold import check_threshold
 from edge.mask.manifest import PRECISIONS, ModelManifest
 from edge.mask.margin import grow
 from edge.types import BoolMask, GrayImage, StereoFrame
@@ -83,9 +85,11 @@ class OnnxMask:
         manifest: a checked manifest (:func:`edge.mask.manifest.load_manifest`).
         precision: ``"auto"`` (timed probe), ``"fp32"`` or ``"int8"``.
         threads: ONNX Runtime intra-op threads (>= 1).
+        threshold: the probability above which a pixel is dynamic; None: the manifest's.
 
     Attributes:
         model_id: the manifest's ``model_id`` (published with every mask and status message).
+        threshold: the probability above which a pixel is dynamic.
         precision: the precision in use (``"fp32"`` or ``"int8"``).
         probe_ms: median milliseconds per inference of each precision timed at start-up (only
             the forced one, timed the same way, when ``precision`` is forced).
@@ -96,7 +100,8 @@ class OnnxMask:
             graph whose input/output differ from the manifest, or an output of the wrong shape.
     """
 
-    def __init__(self, manifest: ModelManifest, precision: str = "auto", threads: int = 1) -> None:
+    def __init__(self, manifest: ModelManifest, precision: str = "auto", threads: int = 1,
+                 threshold: float | None = None) -> None:
         if precision not in ("auto", *PRECISIONS):
             raise ModelError(None, f"--mask-precision must be auto, fp32 or int8, "
                                    f"not {precision!r}")
@@ -107,6 +112,7 @@ class OnnxMask:
                                             "network (files.int8)")
         self.manifest = manifest
         self.model_id = manifest.model_id
+        self.threshold = manifest.threshold if threshold is None else check_threshold(threshold)
         self.threads = threads
         wanted = list(manifest.files) if precision == "auto" else [precision]
         self._sessions = {p: self._open(p, threads) for p in wanted}
@@ -201,7 +207,8 @@ class OnnxMask:
         return prob
 
     def mask_for(self, frame: StereoFrame) -> BoolMask:
-        """Bool ``(h, w)`` dynamic mask of ``frame.left`` (upsampled, ``prob > threshold``)."""
+        """Bool ``(h, w)`` dynamic mask of ``frame.left`` (upsampled, ``prob >``
+        :attr:`threshold`)."""
         return self.mask_grown(frame, 0)
 
     def _ellipse(self, rx: int, ry: int) -> np.ndarray:
@@ -231,7 +238,7 @@ class OnnxMask:
         if r_px > 0 and not small:
             prob = np.asarray(cv2.dilate(prob, self._ellipse(rx, ry)), np.float32)
         up = cv2.resize(prob, (w, h), interpolation=cv2.INTER_LINEAR)
-        mask = up > self.manifest.threshold
+        mask = up > self.threshold
         if small:
             mask = grow(mask, self._ellipse(r_px, r_px), r_px)
         self.times.sum_ms["upsample"] += (time.perf_counter() - t0) * 1e3

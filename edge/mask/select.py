@@ -11,6 +11,8 @@
 ``--mask-margin PX`` grows the masks before keypoints are dropped (:mod:`edge.mask.margin`;
 default for a network 20 px at 1280 wide with the stereo SLAM and none with the monocular one,
 0 for the others).
+``--mask-threshold P`` drops keypoints where a network's probability exceeds ``P``
+(:mod:`edge.mask.drop_threshold`; default: the manifest's threshold).
 ``--mask-precision auto|fp32|int8`` picks the network's file (auto: a timed probe at start-up);
 naming ``FILE.int8.onnx`` means int8. Every check (manifest, sha256, the graph's input and
 output) happens here, before the first frame; a problem is one :class:`edge.errors.InputError`.
@@ -24,6 +26,7 @@ from pathlib import Path
 
 from edge.errors import InputError, ModelError
 from edge.mask.base import MaskProvider, NullMask
+from edge.mask.drop_threshold import check_threshold, parse_threshold
 from edge.mask.every import NETWORK_EVERY, EveryNthMask, check_every
 from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
@@ -60,6 +63,11 @@ def add_mask_arguments(p: argparse.ArgumentParser) -> None:
                         "before dropping keypoints: corners on the object's outline move with "
                         f"it (default for a network {NETWORK_MARGIN_1280:g}, or "
                         f"{NETWORK_MARGIN_MONO_1280:g} with --mono; 0 for gt, lk and DIR)")
+    p.add_argument("--mask-threshold", default=None, metavar="P|model",
+                   help="a network's probability above which a keypoint is dropped (default "
+                        "model: the manifest's threshold). Lower keeps more of a moving object's "
+                        "outline out of the map and drops more static corners next to it: 0.2 "
+                        "suits a camera that stands still")
     p.add_argument("--mask-every", type=int, default=None, metavar="N",
                    help="compute the mask on every N-th frame and reuse it in between (a "
                         "network's cost divided by N; the object moves a few pixels per frame, "
@@ -83,7 +91,8 @@ def default_manifest() -> Path:
     return DEFAULT_MANIFEST if DEFAULT_MANIFEST.is_file() else _REPO / DEFAULT_MANIFEST
 
 
-def _network(manifest: Path, precision: str, threads: int, named: Path | None) -> MaskChoice:
+def _network(manifest: Path, precision: str, threads: int, named: Path | None,
+             threshold: float | None) -> MaskChoice:
     m = load_manifest(manifest)
     if named is not None:
         match = [p for p, f in m.files.items() if f.path == named.resolve()]
@@ -94,22 +103,25 @@ def _network(manifest: Path, precision: str, threads: int, named: Path | None) -
         elif precision != match[0]:
             raise ModelError(named, f"is the {match[0]} network; --mask-precision says "
                                     f"{precision} (give the other file or drop the option)")
-    net = OnnxMask(m, precision=precision, threads=threads)
+    net = OnnxMask(m, precision=precision, threads=threads, threshold=threshold)
     probe = ", ".join(f"{p} {ms:.2f} ms" for p, ms in net.probe_ms.items())
     how = "timed probe" if precision == "auto" else "forced"
     return MaskChoice(net, net.model_id,
                       f"model {net.model_id} ({net.precision}, {how}: {probe}; input "
-                      f"{m.width}x{m.height}, {net.threads} thread(s))")
+                      f"{m.width}x{m.height}, {net.threads} thread(s)), dynamic where p > "
+                      f"{net.threshold:g}")
 
 
 def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
               precision: str = "auto", threads: int | None = None,
               margin: float | None = None, every: int | None = None,
-              mono: bool = False) -> MaskChoice:
+              mono: bool = False, threshold: float | str | None = None) -> MaskChoice:
     """The provider ``--mask spec`` names (see the module docstring), its masks grown by
     ``margin`` px at 1280 wide and computed on every ``every``-th frame
-    (:mod:`edge.mask.every`); None: the default of its kind (a network's margin: for the
-    monocular SLAM if ``mono``, else for the stereo one).
+    (:mod:`edge.mask.every`), a network's pixels dynamic where its probability exceeds
+    ``threshold`` (None or ``"model"``: the manifest's own; a string is parsed as the command
+    line's ``--mask-threshold``); ``margin`` None: the default of its kind (a network's: for
+    the monocular SLAM if ``mono``, else for the stereo one).
 
     Raises:
         InputError: (or a subclass) for anything unusable, in one line naming what to do.
@@ -118,8 +130,13 @@ def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
         check_margin(margin)  # before the model is loaded, and also for --mask none
     if every is not None:
         check_every(every)
+    asked = parse_threshold(threshold) if isinstance(threshold, str) else (
+        None if threshold is None else check_threshold(threshold))
     opened = _open_mask(spec, recording=recording, camera=camera, precision=precision,
-                        threads=threads)
+                        threads=threads, threshold=asked if isinstance(asked, float) else None)
+    if isinstance(asked, float) and not isinstance(opened.provider, OnnxMask):
+        raise InputError(None, f"--mask-threshold applies to a network's probability; --mask "
+                               f"{spec} gives masks that have none")
     if every is None:
         every = NETWORK_EVERY if isinstance(opened.provider, OnnxMask) else 1
     choice = _with_margin(opened, margin, camera, mono)
@@ -142,7 +159,7 @@ def _with_margin(choice: MaskChoice, margin: float | None, camera: RectifiedCame
 
 
 def _open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
-               precision: str, threads: int | None) -> MaskChoice:
+               precision: str, threads: int | None, threshold: float | None) -> MaskChoice:
     n_threads = threads if threads is not None else max(1, usable_cores() // 2)
     if n_threads < 1:
         raise InputError(None, f"--mask-threads must be at least 1, got {n_threads}")
@@ -152,7 +169,7 @@ def _open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
             raise ModelError(manifest, "the shipped mask model is not here: train it "
                              "(edge-train, see docs/mask_model.md) so that models/dynamic.json "
                              "exists, or choose another --mask (none, gt, lk, FILE.onnx, DIR)")
-        return _network(manifest, precision, n_threads, None)
+        return _network(manifest, precision, n_threads, None, threshold)
     if spec == "none":
         return MaskChoice(NullMask(), "none", "none")
     if spec == "gt":
@@ -167,9 +184,9 @@ def _open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
     if spec.endswith(".onnx"):
         if not path.is_file():
             raise ModelError(path, "--mask: the network file does not exist")
-        return _network(manifest_path_for(path), precision, n_threads, path)
+        return _network(manifest_path_for(path), precision, n_threads, path, threshold)
     if spec.endswith(".json"):
-        return _network(path, precision, n_threads, None)
+        return _network(path, precision, n_threads, None, threshold)
     if not path.is_dir():
         raise InputError(path, "--mask: not model, none, gt, lk, a .onnx/.json model or an "
                                "existing folder of masks")

@@ -140,3 +140,59 @@ def test_a_network_grows_its_mask_at_its_own_resolution_like_the_image_dilation(
     dist_out = cv2.distanceTransform((~full).view(np.uint8), cv2.DIST_L2, 5)
     dist_in = cv2.distanceTransform(full.view(np.uint8), cv2.DIST_L2, 5)
     assert dist_out[b].max() <= 4.5 and dist_in[~b].max() <= 4.5
+
+
+def test_a_lower_threshold_drops_keypoints_where_the_network_is_unsure(tmp_path: Path) -> None:
+    """The tiny network's probability is ``sigmoid(80 (pixel / 255 - 0.5))``: 0 on a dark band,
+    about 0.31 on a band of 125, 1 on a bright band. By default (the manifest's 0.5, stereo or
+    mono) the middle band is static; with ``--mask-threshold 0.2`` it is dynamic."""
+    path = write_tiny_model(tmp_path)
+    cam = RectifiedCamera(width=96, height=72, fx=100.0, fy=100.0, cx=48.0, cy=36.0,
+                          baseline_m=0.1)
+    img = np.full((72, 96), 40, np.uint8)
+    img[:, 32:64] = 125
+    img[:, 64:] = 210
+    f = StereoFrame(index=0, t_ns=0, left=img, right=img)
+
+    def band(choice: object) -> tuple[float, float, float]:
+        m = choice.provider.mask_for(f)  # type: ignore[attr-defined]
+        assert m is not None
+        return float(m[:, 4:28].mean()), float(m[:, 36:60].mean()), float(m[:, 68:92].mean())
+
+    for mono in (False, True):
+        default = open_mask(str(path), recording=None, camera=cam, margin=0, every=1, mono=mono)
+        assert band(default) == (0.0, 0.0, 1.0) and "p > 0.5" in default.label
+        low = open_mask(str(path), recording=None, camera=cam, margin=0, every=1, mono=mono,
+                        threshold=0.2)
+        assert band(low) == (0.0, 1.0, 1.0) and "p > 0.2" in low.label
+    high = open_mask(str(path), recording=None, camera=cam, margin=0, every=1, threshold=0.4)
+    assert band(high) == (0.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.0, -0.2, float("nan")])
+def test_a_bad_mask_threshold_is_one_clear_error(bad: float, tmp_path: Path) -> None:
+    path = write_tiny_model(tmp_path)
+    cam = RectifiedCamera(width=96, height=72, fx=100.0, fy=100.0, cx=48.0, cy=36.0,
+                          baseline_m=0.1)
+    with pytest.raises(InputError, match="--mask-threshold must be a probability"):
+        open_mask(str(path), recording=None, camera=cam, threshold=bad)
+
+
+def test_a_mask_threshold_for_masks_without_a_probability_is_refused() -> None:
+    cam = RectifiedCamera(width=96, height=72, fx=100.0, fy=100.0, cx=48.0, cy=36.0,
+                          baseline_m=0.1)
+    with pytest.raises(InputError, match="--mask-threshold applies to a network"):
+        open_mask("lk", recording=None, camera=cam, threshold=0.3)
+
+
+def test_mask_threshold_model_is_the_manifests_own(tmp_path: Path) -> None:
+    path = write_tiny_model(tmp_path, threshold=0.45)
+    cam = RectifiedCamera(width=96, height=72, fx=100.0, fy=100.0, cx=48.0, cy=36.0,
+                          baseline_m=0.1)
+    own = open_mask(str(path), recording=None, camera=cam, margin=0, every=1, threshold="model")
+    assert own.provider.threshold == 0.45  # type: ignore[attr-defined]
+    word = open_mask(str(path), recording=None, camera=cam, margin=0, every=1, threshold="0.3")
+    assert word.provider.threshold == 0.3  # type: ignore[attr-defined]
+    assert open_mask("lk", recording=None, camera=cam, threshold="model").label.startswith("lk")
+    with pytest.raises(InputError, match="'model'"):
+        open_mask(str(path), recording=None, camera=cam, threshold="half")
