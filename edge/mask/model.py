@@ -15,8 +15,9 @@ At start-up everything is checked before the first frame: the manifest
 (:func:`edge.mask.manifest.load_manifest`), that ONNX Runtime loads every file, that the
 graph's input and output have the manifest's names and sizes, and that one run on a probe
 image returns a float32 ``(1, 1, H, W)`` probability. Then, unless a precision is forced, a
-short timed probe on this machine picks fp32 or int8 (int8 is faster only on CPUs with
-integer dot-product instructions; on others it can be slower, so it is measured, not assumed).
+short timed probe on this machine picks fp32 or int8: int8 where it is clearly faster
+(:data:`INT8_MIN_SPEEDUP`; how much faster depends on the CPU's integer dot-product
+instructions, so it is measured, not assumed).
 
 Session settings for a small device: full graph optimisation, ``intra_op`` threads as given
 (default 1: the ORB threads need the other cores), one inter-op thread, sequential execution,
@@ -45,6 +46,20 @@ log = logging.getLogger(__name__)
 F32 = NDArray[np.float32]
 #: Runs per precision in the start-up probe (after two warm-up runs); the median is compared.
 PROBE_RUNS = 12
+#: The probe takes int8 only where it is at least this much faster than fp32. int8's masks
+#: differ a little from fp32's (it marks 1-2 % more of the image, IoU within 0.02), and at the
+#: default of a mask every 2nd frame the network is a small part of the loop: on the AVX2 EPYC
+#: int8 was 1.28x faster and saved 2.5 % of the loop's CPU, while the long stereo suite's
+#: veryhard_dragon went from 6-8 to 9-13 mm (BENCHMARKS.md, 2026-12-21, fifth sitting).
+INT8_MIN_SPEEDUP = 1.5
+
+
+def choose_precision(probe_ms: dict[str, float]) -> str:
+    """The precision the start-up probe keeps: int8 if it was timed at least
+    :data:`INT8_MIN_SPEEDUP` times faster than fp32, else fp32 (the only one timed, if one)."""
+    if "fp32" in probe_ms and "int8" in probe_ms:
+        return "int8" if probe_ms["fp32"] >= INT8_MIN_SPEEDUP * probe_ms["int8"] else "fp32"
+    return next(iter(probe_ms))
 
 
 @dataclass
@@ -121,7 +136,7 @@ class OnnxMask:
         self._scale = np.float32(1.0 / (255.0 * manifest.std))
         self._offset = np.float32(manifest.mean / manifest.std)
         self.probe_ms = self._probe()
-        self.precision = min(self.probe_ms, key=lambda p: self.probe_ms[p])
+        self.precision = choose_precision(self.probe_ms)
         self._session = self._sessions[self.precision]
         self._sessions = {self.precision: self._session}  # free the other one
         self.times = MaskTimes()

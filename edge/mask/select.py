@@ -56,8 +56,8 @@ def add_mask_arguments(p: argparse.ArgumentParser) -> None:
                         "gt: the recording's ground truth; lk: the optical-flow baseline; DIR: "
                         "a folder of <t_ns>.png (non-zero = dynamic)")
     p.add_argument("--mask-precision", default="auto", choices=("auto", "fp32", "int8"),
-                   help="network precision; auto times both at start-up and keeps the faster "
-                        "(default %(default)s)")
+                   help="network precision; auto times both at start-up and keeps int8 "
+                        "only where it is at least 1.5x faster (default %(default)s)")
     p.add_argument("--mask-margin", type=float, default=None, metavar="PX",
                    help="grow the mask by PX pixels (at 1280 px wide, scaled with the image) "
                         "before dropping keypoints: corners on the object's outline move with "

@@ -11,7 +11,7 @@ import pytest
 from edge.errors import ModelError
 from edge.mask.base import MaskProvider
 from edge.mask.manifest import load_manifest, manifest_path_for
-from edge.mask.model import OnnxMask
+from edge.mask.model import OnnxMask, choose_precision
 from edge.types import StereoFrame
 from tests.edge.mask.tiny_model import write_tiny_model
 
@@ -74,7 +74,7 @@ def test_int8_gives_the_same_mask_and_auto_probes_both(model_dir: Path) -> None:
     np.testing.assert_array_equal(q.mask_for(_frame(img)), fp32)
     auto = OnnxMask(manifest)
     assert set(auto.probe_ms) == {"fp32", "int8"}
-    assert auto.precision == min(auto.probe_ms, key=auto.probe_ms.__getitem__)
+    assert auto.precision == choose_precision(auto.probe_ms)
     assert all(ms > 0 for ms in auto.probe_ms.values())
 
 
@@ -163,3 +163,11 @@ def test_a_file_onnxruntime_cannot_load_is_refused(tmp_path: Path) -> None:
     path.write_text(json.dumps(obj))
     with pytest.raises(ModelError, match="ONNX Runtime cannot load it"):
         OnnxMask(load_manifest(path))
+
+
+def test_the_probe_takes_int8_only_where_it_is_clearly_faster() -> None:
+    assert choose_precision({"fp32": 8.6, "int8": 6.7}) == "fp32"  # 1.28x: the AVX2 EPYC
+    assert choose_precision({"fp32": 8.6, "int8": 4.0}) == "int8"
+    assert choose_precision({"fp32": 6.0, "int8": 9.0}) == "fp32"
+    assert choose_precision({"int8": 9.0}) == "int8"
+    assert choose_precision({"fp32": 9.0}) == "fp32"
