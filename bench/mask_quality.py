@@ -69,7 +69,7 @@ def measure(seq: Path, spec: str, precision: str = "auto", margin: float = 0.0) 
     with open_replay(seq) as src:
         rect = Rectifier(src.calibration, src.rectification)
         choice = open_mask(spec, recording=seq, camera=rect.camera, precision=precision,
-                           margin=margin, threshold="model")
+                           margin=margin)
         inter = union = inter_mv = union_mv = 0
         fp: list[float] = []
         n = 0

@@ -27,6 +27,7 @@ from edge.errors import InputError
 from edge.features.frontend_pool import auto_frontend_processes
 from edge.features.orb import OrbConfig
 from edge.ground_truth import GroundTruthTally
+from edge.mask.drop_threshold import parse_threshold
 from edge.mask.every import EveryNthMask
 from edge.mask.model import OnnxMask
 from edge.mask.overlay import OverlayWriter
@@ -286,7 +287,8 @@ def run(args: argparse.Namespace) -> int:
         masks = open_mask(args.mask, recording=args.replay, camera=cam,
                           precision=args.mask_precision, threads=args.mask_threads,
                           margin=args.mask_margin, every=args.mask_every, mono=args.mono,
-                          threshold=args.mask_threshold)
+                          threshold=None if args.mask_threshold is None
+                          else parse_threshold(args.mask_threshold))
         publisher = publisher_from_args(args)
         stack.callback(publisher.close)
         recorder = recorder_from_args(args, source)

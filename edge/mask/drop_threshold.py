@@ -22,15 +22,12 @@ import math
 
 from edge.errors import InputError
 
-#: ``--mask-threshold model`` (the default): the manifest's own threshold
-MODEL_THRESHOLD = "model"
 
-
-def parse_threshold(text: str) -> float | str:
-    """``--mask-threshold``'s word: ``model`` or a probability (checked by
-    :func:`check_threshold`)."""
-    if text == MODEL_THRESHOLD:
-        return MODEL_THRESHOLD
+def parse_threshold(text: str) -> float | None:
+    """``--mask-threshold``'s word: a probability (checked by :func:`check_threshold`), or None
+    for ``model``, the manifest's own threshold (the default)."""
+    if text == "model":
+        return None
     try:
         return check_threshold(float(text))
     except ValueError:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from edge.errors import InputError, ModelError
 from edge.mask.base import MaskProvider, NullMask
-from edge.mask.drop_threshold import check_threshold, parse_threshold
+from edge.mask.drop_threshold import check_threshold
 from edge.mask.every import NETWORK_EVERY, EveryNthMask, check_every
 from edge.mask.folder import FolderMask
 from edge.mask.gt import GroundTruthMask
@@ -115,13 +115,12 @@ def _network(manifest: Path, precision: str, threads: int, named: Path | None,
 def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
               precision: str = "auto", threads: int | None = None,
               margin: float | None = None, every: int | None = None,
-              mono: bool = False, threshold: float | str | None = None) -> MaskChoice:
+              mono: bool = False, threshold: float | None = None) -> MaskChoice:
     """The provider ``--mask spec`` names (see the module docstring), its masks grown by
     ``margin`` px at 1280 wide and computed on every ``every``-th frame
     (:mod:`edge.mask.every`), a network's pixels dynamic where its probability exceeds
-    ``threshold`` (None or ``"model"``: the manifest's own; a string is parsed as the command
-    line's ``--mask-threshold``); ``margin`` None: the default of its kind (a network's: for
-    the monocular SLAM if ``mono``, else for the stereo one).
+    ``threshold`` (None: the manifest's own); ``margin`` None: the default of its kind (a
+    network's: for the monocular SLAM if ``mono``, else for the stereo one).
 
     Raises:
         InputError: (or a subclass) for anything unusable, in one line naming what to do.
@@ -130,11 +129,11 @@ def open_mask(spec: str, *, recording: Path | None, camera: RectifiedCamera,
         check_margin(margin)  # before the model is loaded, and also for --mask none
     if every is not None:
         check_every(every)
-    asked = parse_threshold(threshold) if isinstance(threshold, str) else (
-        None if threshold is None else check_threshold(threshold))
+    if threshold is not None:
+        check_threshold(threshold)
     opened = _open_mask(spec, recording=recording, camera=camera, precision=precision,
-                        threads=threads, threshold=asked if isinstance(asked, float) else None)
-    if isinstance(asked, float) and not isinstance(opened.provider, OnnxMask):
+                        threads=threads, threshold=threshold)
+    if threshold is not None and not isinstance(opened.provider, OnnxMask):
         raise InputError(None, f"--mask-threshold applies to a network's probability; --mask "
                                f"{spec} gives masks that have none")
     if every is None:

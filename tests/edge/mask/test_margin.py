@@ -186,13 +186,16 @@ def test_a_mask_threshold_for_masks_without_a_probability_is_refused() -> None:
 
 
 def test_mask_threshold_model_is_the_manifests_own(tmp_path: Path) -> None:
+    from edge.mask.drop_threshold import parse_threshold
+
+    assert parse_threshold("model") is None and parse_threshold("0.3") == 0.3
+    with pytest.raises(InputError, match="'model'"):
+        parse_threshold("half")
+    with pytest.raises(InputError, match="between 0 and 1"):
+        parse_threshold("1.5")
     path = write_tiny_model(tmp_path, threshold=0.45)
     cam = RectifiedCamera(width=96, height=72, fx=100.0, fy=100.0, cx=48.0, cy=36.0,
                           baseline_m=0.1)
-    own = open_mask(str(path), recording=None, camera=cam, margin=0, every=1, threshold="model")
+    own = open_mask(str(path), recording=None, camera=cam, margin=0, every=1)
     assert own.provider.threshold == 0.45  # type: ignore[attr-defined]
-    word = open_mask(str(path), recording=None, camera=cam, margin=0, every=1, threshold="0.3")
-    assert word.provider.threshold == 0.3  # type: ignore[attr-defined]
-    assert open_mask("lk", recording=None, camera=cam, threshold="model").label.startswith("lk")
-    with pytest.raises(InputError, match="'model'"):
-        open_mask(str(path), recording=None, camera=cam, threshold="half")
+    assert "p > 0.45" in own.label
