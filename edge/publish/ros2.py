@@ -141,7 +141,7 @@ class Ros2PosePublisher:
         self._seq = 0
         self._pub = session.declare_publisher(
             self.key, encoding=zenoh.Encoding.APPLICATION_CDR,
-            congestion_control=zenoh.CongestionControl.DROP, express=True)
+            congestion_control=zenoh.CongestionControl.DROP)  # batched, as the pose publisher
         live = session.liveliness()
         self._tokens = [live.declare_token(self.node_token_key),
                         live.declare_token(self.pub_token_key)]

@@ -126,9 +126,13 @@ class ZenohPublisher:
         self._reach_warned = False
         self._matched = False
 
+        # Not ``express``: an express message takes a transmit batch of its own, so a burst (the
+        # sender draining its queue after a stall) overflows zenoh's few batches and is dropped;
+        # batched, the burst shares one. zenoh sends a batch as soon as the link is free, so a
+        # lone pose is not delayed (bench.zenoh_latency: the same p50 either way).
         self._pose_pub = ext.declare_advanced_publisher(
             session, pose_key(device_id), encoding=_JSON, congestion_control=_DROP,
-            priority=zenoh.Priority.DATA_HIGH, express=True,
+            priority=zenoh.Priority.DATA_HIGH,
             cache=ext.CacheConfig(zenoh_cache),
             sample_miss_detection=ext.MissDetectionConfig(heartbeat=HEARTBEAT_S,
                                                           sporadic_heartbeat=None),

@@ -106,3 +106,16 @@ def test_bad_mode_and_port_in_use() -> None:
         assert "\n" not in str(info.value) and ".rs:" not in str(info.value)
     finally:
         first.close()
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[3] / "deploy" / "zenoh")
+                                        .glob("*.json5")), ids=lambda p: p.name)
+def test_shipped_configs_keep_the_default_configs_transmit_queues(path: Path) -> None:
+    """zenoh's own 2 batches per priority drop a burst of poses on a loaded machine (the
+    TLS/ACL late-listener test lost two that way): every file in deploy/zenoh/ raises them as
+    the built-in default config does."""
+    default = get(build_zenoh_config(), "transport/link/tx/queue/size")
+    shipped = get(build_zenoh_config(config_file=path), "transport/link/tx/queue/size")
+    assert default["data_high"] >= 16 and default["data"] >= 8
+    assert shipped["data_high"] >= default["data_high"]
+    assert shipped["data"] >= default["data"]
