@@ -3,7 +3,8 @@
 The graph follows docs/mask_model.md: ``image (1,1,H,W)`` float32 normalised grey ->
 ``prob_dynamic (1,1,H,W)``. int8 is onnxruntime's static quantisation in the QDQ format
 (U8S8: uint8 activations, int8 per-channel weights with ``reduce_range``; ``quant_pre_process``
-first), calibrated on frames the network was trained on. Both files are written next to each
+first; the ASPP's image-pooling branch left in float), calibrated on frames the network was
+trained on. Both files are written next to each
 other, then the manifest — each by rename, so an interrupted export leaves either the old model
 or the new one, never half of one.
 """
@@ -65,26 +66,59 @@ def calibration_tensors(images: Sequence[U8], p: TrainParams, n: int = 32
             for i in idx]
 
 
+def image_pooling_nodes(graph: Any) -> list[str]:
+    """The nodes of every image-pooling branch of an ONNX graph: each GlobalAveragePool and the
+    chain of single-consumer nodes after it (the 1x1 convolution and its activation), up to the
+    node that spreads the pooled vector over the image (Expand, Resize, Tile) or joins it to the
+    other branches (Concat)."""
+    consumers: dict[str, list[Any]] = {}
+    for node in graph.node:
+        for name in node.input:
+            consumers.setdefault(name, []).append(node)
+    found: list[str] = []
+    for node in graph.node:
+        if node.op_type != "GlobalAveragePool":
+            continue
+        while True:
+            found.append(node.name)
+            after = [c for o in node.output for c in consumers.get(o, [])]
+            if len(after) != 1 or after[0].op_type in ("Expand", "Resize", "Tile", "Concat"):
+                break
+            node = after[0]
+    return found
+
+
 def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None:
-    """Statically quantise ``fp32`` into ``out`` (QDQ, U8S8, per-channel, ``reduce_range``).
+    """Statically quantise ``fp32`` into ``out`` (QDQ, U8S8, per-channel, ``reduce_range``),
+    the image-pooling branches (:func:`image_pooling_nodes`) left in float.
 
     uint8 activations, not the quantiser's default int8: ONNX Runtime's x86 convolutions take
     uint8 activations with int8 weights, and with int8 activations about a third of this
     network's convolutions stayed in float, with a quantise/dequantise pair around each. On the
     AVX2 EPYC here U8S8 ran at 0.73x fp32's time and S8S8 at 1.14x, with the same masks
     (BENCHMARKS.md, 2026-12-21, fifth sitting). ``reduce_range`` (7-bit weights) keeps the
-    products from saturating on CPUs without VNNI (REFERENCE.md section 7)."""
+    products from saturating on CPUs without VNNI (REFERENCE.md section 7).
+
+    The image-pooling branch stays in float: its one pooled vector is added to every pixel's
+    logit, so its quantisation error moves the whole mask's edge. It was the tensor with the
+    lowest signal-to-quantisation-noise ratio (12.5 dB, the others 20-45 dB) on zoomed training
+    frames, and left in float it brought int8 from up to 0.020 to within 0.005 IoU of fp32 on
+    the unseen recordings, at no measurable cost (a 1x1 convolution on a 1x1 map; BENCHMARKS.md,
+    2026-12-21, sixth sitting)."""
+    import onnx
     from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
     with tempfile.TemporaryDirectory() as td:
         pre = Path(td) / "pre.onnx"
         quant_pre_process(str(fp32), str(pre), skip_symbolic_shape=True)
+        keep_float = image_pooling_nodes(onnx.load(str(pre)).graph)
         tmp = out.with_name(out.name + ".part")
         with _quiet_root_logger():  # the quantiser logs each shared bias it copies, at INFO
             quantize_static(str(pre), str(tmp), _Calibration(calib),
                             quant_format=QuantFormat.QDQ, per_channel=True, reduce_range=True,
-                            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
+                            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                            nodes_to_exclude=keep_float)
         os.replace(tmp, out)
 
 

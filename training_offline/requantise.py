@@ -113,8 +113,8 @@ def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
                 row[f"iou_{kind}"] = m["iou"]
                 row[f"fp_area_{kind}"] = m["fp_area"]
     man["metrics"]["int8_quantisation"] = (
-        "static QDQ, U8S8, per-channel, reduce_range (7-bit weights), calibrated on 32 training "
-        "frames; re-quantised by training_offline.requantise")
+        "static QDQ, U8S8, per-channel, reduce_range (7-bit weights), the image-pooling branch "
+        "in float, calibrated on 32 training frames; re-quantised by training_offline.requantise")
     os.replace(part, int8)
     write_json(manifest_path, man)
     return man

@@ -136,11 +136,13 @@ def test_onnx_matches_pytorch_and_int8_matches_fp32(trained: tuple[object, Path,
     assert int8.stat().st_size < fp32.stat().st_size
 
 
-def test_every_convolution_of_the_int8_network_runs_in_int8(trained: tuple[object, Path, Path],
-                                                            tmp_path: Path) -> None:
-    """What ONNX Runtime makes of the int8 file: no convolution left in float (with int8
-    activations, the depthwise ones were, each between a dequantise and a quantise, and the
-    int8 network ran slower than fp32 on an AVX2 CPU)."""
+def test_every_convolution_of_the_int8_network_runs_in_int8_but_the_image_pooling(
+        trained: tuple[object, Path, Path], tmp_path: Path) -> None:
+    """What ONNX Runtime makes of the int8 file: every convolution in int8 (with int8
+    activations, the depthwise ones stayed in float, each between a dequantise and a quantise,
+    and the int8 network ran slower than fp32 on an AVX2 CPU), except the 1x1 convolution of
+    each image-pooling branch, which export_int8 keeps in float (its pooled vector shifts every
+    pixel's logit)."""
     import collections
 
     import onnx
@@ -156,10 +158,26 @@ def test_every_convolution_of_the_int8_network_runs_in_int8(trained: tuple[objec
         ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
         graph = onnx.load(so.optimized_model_filepath).graph
         counts[name] = collections.Counter(n.op_type for n in graph.node)
-    n_conv = counts["fp32"]["Conv"]
+    n_conv, n_pool = counts["fp32"]["Conv"], counts["fp32"]["GlobalAveragePool"]
     assert n_conv > 20  # the network's own convolutions, depthwise ones among them
-    assert counts["int8"]["QLinearConv"] == n_conv, counts["int8"]
-    assert counts["int8"]["Conv"] == 0, counts["int8"]
+    assert n_pool >= 1  # one image-pooling branch per pyramid level
+    assert counts["int8"]["QLinearConv"] == n_conv - n_pool, counts["int8"]
+    assert counts["int8"]["Conv"] == n_pool, counts["int8"]
+
+
+def test_image_pooling_nodes_are_the_pool_its_convolution_and_activation(
+        trained: tuple[object, Path, Path]) -> None:
+    import onnx
+
+    from training_offline.export import image_pooling_nodes
+
+    _, fp32, _ = trained
+    graph = onnx.load(str(fp32)).graph
+    ops = {n.name: n.op_type for n in graph.node}
+    found = image_pooling_nodes(graph)
+    n_pool = sum(op == "GlobalAveragePool" for op in ops.values())
+    assert n_pool >= 1
+    assert sorted(ops[n] for n in found) == sorted(["GlobalAveragePool", "Conv", "Relu"] * n_pool)
 
 
 def test_manifest_follows_the_contract(trained: tuple[object, Path, Path]) -> None:
