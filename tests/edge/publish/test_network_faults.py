@@ -46,12 +46,12 @@ def test_a_stalled_subscriber_costs_the_publisher_nothing(tmp_path: Path) -> Non
     assert stall.is_set()
     summary = json.loads((tmp_path / "pub.json").read_text())
     calls = np.array(summary["calls_s"])
-    # a pose() call stays far below a frame period (33 ms at 30 Hz) on a shared, loaded
-    # machine; the stall itself blocks only the subscriber's own thread
-    # a blocked publisher would block most calls once its queue fills: the median shows it,
-    # while a p99 bound measured machine load (it failed on a busy 2-core machine)
+    # the stall blocks only the subscriber's own thread. A publisher blocked by it would block
+    # most calls once its queue fills (the median shows it) and the calls meanwhile for the
+    # stall's second (the max shows it). Tighter bounds measure the machine's load: p99 < 50 ms
+    # and max < 50 ms both failed on a busy 2-core machine (a call descheduled for 100 ms).
     assert np.median(calls) < 5e-3, np.median(calls)
-    assert calls.max() < 50e-3, calls.max()
+    assert calls.max() < 0.5, calls.max()
     assert summary["counters"]["poses_sent"] == n
     c = sub.counters
     # whatever zenoh dropped while the callback hung is counted, not hidden
@@ -89,9 +89,10 @@ def test_publisher_whose_subscriber_vanishes_goes_on(tmp_path: Path) -> None:
     assert got == list(range(len(got)))
     summary = json.loads((tmp_path / "pub.json").read_text())
     calls = np.array(summary["calls_s"])
-    # a blocked publisher would block most calls once its queue fills: the median shows it,
-    # while a p99 bound measured machine load (it failed on a busy 2-core machine)
+    # a publisher blocked by the dead link would block most calls once its queue fills (the
+    # median shows it) and a call until zenoh declares the link dead, seconds later (the max
+    # shows it); max < 50 ms measured the machine's load (a call descheduled for 100 ms)
     assert np.median(calls) < 5e-3, np.median(calls)
-    assert calls.max() < 50e-3, calls.max()
+    assert calls.max() < 0.5, calls.max()
     assert summary["counters"]["poses_sent"] == n
     assert summary["counters"]["send_errors"] == 0

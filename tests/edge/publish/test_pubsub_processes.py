@@ -173,9 +173,10 @@ def test_router_killed_and_restarted_mid_stream(tmp_path: Path) -> None:
         summary = json.loads((tmp_path / "pub.json").read_text())
         calls = np.array(summary["calls_s"])
         # never blocked by the dead router: the typical call stays far below a frame period and
-        # none waits for the network (a p99 bound measured the machine's load, not the code)
+        # none waits for the network, which would take the router's 1.5 s absence (p99 or max
+        # bounds of 50 ms measured the machine's load: a call descheduled for 100 ms)
         assert np.median(calls) < 1e-3, np.median(calls)
-        assert calls.max() < 50e-3, calls.max()
+        assert calls.max() < 0.5, calls.max()
         assert summary["counters"]["poses_sent"] == n
     finally:
         for proc in (pub, router):
