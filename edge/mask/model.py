@@ -47,10 +47,11 @@ F32 = NDArray[np.float32]
 #: Runs per precision in the start-up probe (after two warm-up runs); the median is compared.
 PROBE_RUNS = 12
 #: The probe takes int8 only where it is at least this much faster than fp32. int8's masks
-#: differ a little from fp32's (it marks 1-2 % more of the image, IoU within 0.02), and at the
-#: default of a mask every 2nd frame the network is a small part of the loop: on the AVX2 EPYC
-#: int8 was 1.28x faster and saved 2.5 % of the loop's CPU, while the long stereo suite's
-#: veryhard_dragon went from 6-8 to 9-13 mm (BENCHMARKS.md, 2026-12-21, fifth sitting).
+#: differ a little from fp32's (IoU within 0.006 since the image pooling stays in float; before,
+#: 0.02), and at the default of a mask every 2nd frame the network is a small part of the loop:
+#: on the AVX2 EPYC int8 was 1.28x faster and saved 2.5 % of the loop's CPU. The long stereo
+#: suite is now the same with either, but the 120-frame veryhard_dragon sample is still worse
+#: with int8 (BENCHMARKS.md, 2026-12-21, fifth and sixth sittings).
 INT8_MIN_SPEEDUP = 1.5
 
 
