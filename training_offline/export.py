@@ -102,7 +102,7 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
     The image-pooling branch stays in float: its one pooled vector is added to every pixel's
     logit, so its quantisation error moves the whole mask's edge. It was the tensor with the
     lowest signal-to-quantisation-noise ratio (12.5 dB, the others 20-45 dB) on zoomed training
-    frames, and left in float it brought int8 from up to 0.020 to within 0.005 IoU of fp32 on
+    frames, and left in float it brought int8 from up to 0.020 to within 0.006 IoU of fp32 on
     the unseen recordings, at no measurable cost (a 1x1 convolution on a 1x1 map; BENCHMARKS.md,
     2026-12-21, sixth sitting)."""
     import onnx
