@@ -39,7 +39,7 @@ from edge.mask.margin import (
     check_margin,
     margin_px,
 )
-from edge.mask.model import OnnxMask
+from edge.mask.model import INT8_MIN_SPEEDUP, OnnxMask
 from edge.native_tuning import usable_cores
 from edge.types import RectifiedCamera
 
@@ -57,7 +57,8 @@ def add_mask_arguments(p: argparse.ArgumentParser) -> None:
                         "a folder of <t_ns>.png (non-zero = dynamic)")
     p.add_argument("--mask-precision", default="auto", choices=("auto", "fp32", "int8"),
                    help="network precision; auto times both at start-up and keeps int8 "
-                        "only where it is at least 1.5x faster (default %(default)s)")
+                        f"only where it is at least {INT8_MIN_SPEEDUP:g}x faster (default "
+                        "%(default)s)")
     p.add_argument("--mask-margin", type=float, default=None, metavar="PX",
                    help="grow the mask by PX pixels (at 1280 px wide, scaled with the image) "
                         "before dropping keypoints: corners on the object's outline move with "
