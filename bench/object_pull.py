@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from edge.mask.filter import dynamic_at
 from edge.record.outlier_log import OutlierLogFrame, OutlierLogReader
 
 BoolMap = NDArray[np.bool_]
@@ -40,21 +41,11 @@ class PullRow:
     object_inliers: int
 
 
-def on_mask(xy: NDArray[np.float32], mask: BoolMap) -> NDArray[np.bool_]:
-    """``(n,)`` True where pixel ``xy[i]`` (rounded) is on ``mask``; outside the image False."""
-    h, w = mask.shape
-    x = np.floor(xy[:, 0] + 0.5).astype(np.intp)
-    y = np.floor(xy[:, 1] + 0.5).astype(np.intp)
-    inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-    out = np.zeros(xy.shape[0], dtype=np.bool_)
-    out[inside] = mask[y[inside], x[inside]]
-    return out
-
-
 def object_pull(frames: Iterable[OutlierLogFrame], gt: Sequence[BoolMap | None]
                 ) -> list[PullRow]:
     """A :class:`PullRow` per tracked frame of ``frames`` (frames without a pose are skipped;
-    a frame without a ground-truth mask counts no match on the object)."""
+    a frame without a ground-truth mask counts no match on the object). A keypoint is on the
+    object where the runtime would call it dynamic: :func:`edge.mask.filter.dynamic_at`."""
     rows: list[PullRow] = []
     first: NDArray[np.float64] | None = None
     for f in frames:
@@ -65,13 +56,14 @@ def object_pull(frames: Iterable[OutlierLogFrame], gt: Sequence[BoolMap | None]
             first = pos
         g = gt[f.frame_index] if 0 <= f.frame_index < len(gt) else None
         inl = f.inlier
-        on = on_mask(f.xy, g) if g is not None else np.zeros(inl.shape[0], bool)
+        on = dynamic_at(f.xy, g) if g is not None else np.zeros(inl.shape[0], bool)
         rows.append(PullRow(f.frame_index, float(np.linalg.norm(pos - first)), int(inl.size),
                             int(inl.sum()), int(on.sum()), int((on & inl).sum())))
     return rows
 
 
 def format_rows(rows: Sequence[PullRow]) -> str:
+    """Markdown table of :class:`PullRow` s."""
     lines = ["| frame | displacement | matches | inliers | on the object: matches | inliers |",
              "|---|---|---|---|---|---|"]
     lines += [f"| {r.frame} | {100 * r.displacement_m:.1f} cm | {r.matches} | {r.inliers} | "
@@ -104,12 +96,12 @@ def main(argv: list[str] | None = None) -> int:
 
     def run() -> int:
         gt, _, _ = ground_truth(args.recording)
-        log = OutlierLogReader(args.outlier_log)
-        last = max((f.frame_index for f in log), default=-1)
+        frames = OutlierLogReader(args.outlier_log).frames()
+        last = max((f.frame_index for f in frames), default=-1)
         if last >= len(gt):
             raise InputError(args.outlier_log, f"has frame {last}, but {args.recording} has "
                                                f"{len(gt)} frames: a log of another recording?")
-        rows = object_pull(log, gt)
+        rows = object_pull(frames, gt)
         if not rows:
             print(f"{args.outlier_log}: no tracked frame")
             return 1

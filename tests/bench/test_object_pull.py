@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.object_pull import main, object_pull, on_mask
+from bench.object_pull import main, object_pull
 from edge.record.outlier_log import ENTRY_DTYPE, OutlierLogFrame, OutlierLogWriter
 
 
@@ -34,7 +34,7 @@ def test_counts_matches_on_the_object_and_the_displacement_from_the_first_pose()
     frames = [
         _frame(0, (0, 0, 0), [(2, 2), (15, 3)], [True, True]),
         _frame(1, (0.03, 0.04, 0), [(2, 2), (15, 3), (16, 4), (12.4, 8.6)],
-               [True, True, False, True]),
+               [True, True, False, True]),  # (12.4, 8.6): nearest pixel (12, 9), on it
         _frame(2, None, [(15, 3)], [True]),            # not tracked: skipped
         _frame(3, (0, 0, 0.01), [(15, 3)], [True]),    # no ground truth there: nothing on it
     ]
@@ -46,12 +46,6 @@ def test_counts_matches_on_the_object_and_the_displacement_from_the_first_pose()
             rows[1].object_inliers) == (4, 3, 3, 2)
     assert abs(rows[1].displacement_m - 0.05) < 1e-12
     assert rows[2].object_matches == 0 and abs(rows[2].displacement_m - 0.01) < 1e-12
-
-
-def test_pixels_outside_the_image_are_not_on_the_mask() -> None:
-    g = np.ones((4, 4), bool)
-    got = on_mask(np.array([[-1, 0], [3.4, 3.4], [4, 0], [0, 4.6]], np.float32), g)
-    assert got.tolist() == [False, True, False, False]
 
 
 def test_the_command_reads_a_recording_and_a_log(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
