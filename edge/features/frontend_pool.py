@@ -38,9 +38,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from edge.errors import EdgeError
-from edge.features import rbrief, stereo_match
+from edge.features import stereo_match
 from edge.features.frontend import StereoFrontend
 from edge.features.orb import OrbConfig
+from edge.features.orb import warm_up as warm_up_orb
 from edge.features.stereo_match import StereoMatchConfig
 from edge.features.types import Keypoints, StereoKeypoints
 from edge.native_tuning import keep_freed_memory, limit_blas_threads, usable_cores
@@ -187,7 +188,7 @@ class FrontendPool:
         self.workers = workers
         self.camera = camera
         n_slots = slots if slots is not None else 2 * workers + 2
-        rbrief.warm_up()  # compiled here once (a first run), then loaded by every worker
+        warm_up_orb()  # compiled here once (a first run), then loaded by every worker
         stereo_match.warm_up()
         self._frames = SharedFrames(n_slots, camera.height, camera.width)
         assert self._frames.path is not None

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from edge import jit
-from edge.features import rbrief
+from edge.features import fast, orientation, rbrief
 from edge.features.grid import CellGrid, spread_over_grid_groups
 from edge.features.orientation import HALF_PATCH, intensity_centroid_angle
 from edge.features.pyramid import ImagePyramid, build_pyramid
@@ -76,6 +76,15 @@ REFERENCE_SIZE = (752, 480)
 #: Keypoints wanted at the reference size (ORB-SLAM2 uses 1200 on EuRoC's 752x480; scaled by area
 #: this gives about 3000 at 1280x720, the paper's setting).
 REFERENCE_FEATURES = 1200
+
+
+def warm_up() -> None:
+    """Import numba and load (or compile) the extractor's kernels now: an extractor before its
+    first image; a process that starts front-end workers, first, so that they load them from
+    numba's cache instead of all compiling them at once."""
+    rbrief.warm_up()
+    fast.warm_up()
+    orientation.warm_up()
 
 
 def features_for_size(
@@ -165,7 +174,7 @@ class OrbExtractor:
             firstLevel=0, WTA_K=2, patchSize=2 * HALF_PATCH + 1,
         )
         if c.compiled:
-            rbrief.warm_up()  # numba's import and the kernels' load, before the first image
+            warm_up()  # numba's import and the kernels' load, before the first image
 
     def extract(
         self, image: GrayImage, exclude: BoolMask | LazyMask | None = None
@@ -224,7 +233,8 @@ class OrbExtractor:
         one that was cheaper for it on the previous image (mostly empty cells: one pass).
 
         Returns ``None`` when there is none, else the OpenCV keypoints (positions relative to the
-        rectangle they were found in: do not use them), their level positions ``(n, 2)`` float32,
+        rectangle they were found in: do not use them; an empty list when the descriptors are
+        the compiled ones, which do not need them), their level positions ``(n, 2)`` float32,
         FAST scores ``(n,)`` float32, level ``(n,)`` int64 and cell ``(n,)`` int64 (numbered
         across levels, level by level).
         """
@@ -242,12 +252,12 @@ class OrbExtractor:
             grid = CellGrid.covering(EDGE_PX, EDGE_PX, lw - 2 * EDGE_PX, lh - 2 * EDGE_PX,
                                      c.cell_px)
             found, xy, resp, cell = self._level_candidates(lvl, img, grid)
-            if found:
+            if len(xy):
                 kps.extend(found)
                 parts.append((xy, resp, cell + n_cells))
-                levels.append(np.full(len(found), lvl, dtype=np.int64))
+                levels.append(np.full(len(xy), lvl, dtype=np.int64))
             n_cells += grid.rows * grid.cols
-        if not kps:
+        if not parts:
             return None
         xy_all, resp_all, cell_all = (np.concatenate(p) for p in zip(*parts, strict=True))
         return kps, xy_all, resp_all, np.concatenate(levels), cell_all
@@ -256,7 +266,8 @@ class OrbExtractor:
         self, lvl: int, img: GrayImage, grid: CellGrid
     ) -> tuple[list[cv2.KeyPoint], NDArray[np.float32], NDArray[np.float32],
                NDArray[np.int64]]:
-        """Candidates of one level: keypoints, positions, scores, cells (of ``grid``).
+        """Candidates of one level: keypoints (only for OpenCV's descriptors, else empty),
+        positions, scores, cells (of ``grid``).
 
         * one pass: FAST at the low threshold over the interior; the cells holding a corner
           scoring at least the high threshold (exactly FAST(high)'s corners: a corner's score
@@ -281,9 +292,9 @@ class OrbExtractor:
         one_pass = self._choose_one_pass(lvl)
         t0 = time.thread_time()
         if one_pass:
-            found = list(self._fast_low.detect(img[o : lh - o, o : lw - o]))
+            found: Sequence[cv2.KeyPoint] = self._fast_low.detect(img[o : lh - o, o : lw - o])
             xy = _points(found, o, o)
-            resp = _responses(found)
+            resp = self._scores(img, found, xy)
             cell = grid.cell_of(xy)
             strong = resp >= c.fast_high
             occupied = np.zeros(n_grid, dtype=bool)
@@ -292,11 +303,13 @@ class OrbExtractor:
             st.strong += int(strong.sum())
             st.weak += use.size - int(strong.sum())
             if use.size < len(found):
-                found = [found[i] for i in use.tolist()]
+                if self._keep_objects:
+                    found = [found[i] for i in use.tolist()]
                 xy, resp, cell = xy[use], resp[use], cell[use]
         else:
-            found = list(self._fast_high.detect(img[o : lh - o, o : lw - o]))
+            found = self._fast_high.detect(img[o : lh - o, o : lw - o])
             xy = _points(found, o, o)
+            resp = self._scores(img, found, xy)
             cell = grid.cell_of(xy)
             occupied = np.zeros(n_grid, dtype=bool)
             occupied[cell] = True
@@ -319,21 +332,38 @@ class OrbExtractor:
                 take = np.flatnonzero(~occupied[wcell] & (wcell >= spans.first[span])
                                       & (wcell < spans.last[span]))
                 if take.size:
-                    found.extend(weak_all[i] for i in take.tolist())
+                    taken = [weak_all[i] for i in take.tolist()]
                     xy = np.concatenate((xy, wxy[take]))
                     cell = np.concatenate((cell, wcell[take]))
+                    resp = np.concatenate((resp, self._scores(img, taken, wxy[take])))
                     st.weak += take.size
                     # FAST's own order (rows, then columns), as one pass over the level gives.
                     raster = np.lexsort((xy[:, 0], xy[:, 1]))
-                    found = [found[i] for i in raster.tolist()]
-                    xy, cell = xy[raster], cell[raster]
-            resp = _responses(found)
+                    xy, cell, resp = xy[raster], cell[raster], resp[raster]
+                    if self._keep_objects:
+                        both = [*found, *taken]
+                        found = [both[i] for i in raster.tolist()]
         self._empty_share[lvl] = 1.0 - float(occupied.mean())
         ms = (time.thread_time() - t0) * 1e3
         last = self._pass_ms.get((lvl, one_pass))
         self._pass_ms[lvl, one_pass] = ms if last is None else (
             last + _COST_SMOOTHING * (ms - last))
-        return found, xy, resp, cell
+        return (list(found) if self._keep_objects else []), xy, resp, cell
+
+    @property
+    def _keep_objects(self) -> bool:
+        """OpenCV's keypoint objects are needed only by OpenCV's descriptors: with the compiled
+        ones, candidates are carried as arrays alone (no list of objects to filter and sort)."""
+        return not (self.config.compiled and jit.AVAILABLE)
+
+    def _scores(self, img: GrayImage, found: Sequence[cv2.KeyPoint],
+                xy: NDArray[np.float32]) -> NDArray[np.float32]:
+        """FAST scores of corners ``found`` at level positions ``xy`` of ``img``: computed from
+        the image when compiled (:mod:`edge.features.fast`, the same numbers), else read from
+        the objects."""
+        if self._keep_objects:
+            return _responses(found)
+        return fast.corner_scores(img, xy)
 
     def _choose_one_pass(self, lvl: int) -> bool:
         """Whether level ``lvl`` of this image runs FAST once (see :meth:`_level_candidates`)."""

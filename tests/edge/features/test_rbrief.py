@@ -56,14 +56,23 @@ def test_descriptors_equal_opencvs_at_any_angle_and_next_to_the_border(noise: fl
             assert (differing == 0).mean() >= 0.99 and differing.max() <= 4
 
 
-@pytest.mark.parametrize("size", [(480, 752), (720, 1280)])
+@pytest.mark.parametrize("no_jit", [False, True])
+@pytest.mark.parametrize(("size", "noise"), [((480, 752), 1.5), ((720, 1280), 1.5),
+                                             ((720, 1280), 4.0)])
 def test_the_extractor_gives_the_same_keypoints_with_and_without_the_kernels(
-        size: tuple[int, int]) -> None:
+        size: tuple[int, int], noise: float, no_jit: bool,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # The compiled path (descriptors, FAST scores and orientations computed by kernels, no
+    # keypoint objects carried) against OpenCV's descriptors and the objects' scores, with the
+    # orientation kernel on, or with every kernel off (no_jit: numpy's orientations too); on
+    # camera-like noise (sigma 4: tens of thousands of weak corners) as well.
     h, w = size
     rng = np.random.default_rng(1)
     img = textured(h, w, seed=4, blur=0.6).astype(np.float32)
-    img = np.clip(img + rng.normal(0, 1.5, img.shape), 0, 255).astype(np.uint8)
+    img = np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
     a, _ = OrbExtractor(OrbConfig(compiled=True)).extract(img)
+    if no_jit:
+        monkeypatch.setattr(jit, "AVAILABLE", False)
     b, _ = OrbExtractor(OrbConfig(compiled=False)).extract(img)
     assert len(a) > 1000
     for field in ("xy", "octave", "angle", "response", "descriptors"):
