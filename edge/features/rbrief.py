@@ -13,8 +13,10 @@ at 1280x720, 3000 keypoints, it was half of an image's extraction). The same des
 
 :data:`ORB_PAIRS` was recovered from ``cv2.ORB.compute`` by probing it with random images
 (``python -m bench.orb_pattern_probe`` rebuilds and checks it); the tests compare every
-descriptor with OpenCV's. (The orientation moments were compiled too and dropped: in the
-extractor, where the level has left the cache, they cost what numpy's product does.)
+descriptor with OpenCV's. (The orientation moments are compiled too, in
+:mod:`edge.features.orientation`: a first kernel that read each disc row by row cost what numpy's
+product does; the one kept reads the disc symmetrically through unsigned offsets, 5.8 -> 3.3 ms
+per noisy 1280x720 image.)
 
 Without numba (a platform with no wheel, or ``EDGE_NO_JIT=1``: :data:`edge.jit.AVAILABLE`) the
 callers keep OpenCV's and numpy's code, which give the same output. The kernel is compiled or
