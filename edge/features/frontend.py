@@ -7,14 +7,6 @@ removes left keypoints on dynamic pixels *before* the per-level quotas are fille
 count is met from static pixels, and before stereo matching), then matches left to right.
 Inputs must be rectified.
 
-The right image's keypoints serve only as stereo candidates, so the right image is searched at
-FAST's high threshold alone (``right_weak_corners=False``, the default): the low threshold's
-corners, which ORB-SLAM2 takes in cells where the high one found none, are on camera-like images
-mostly sensor noise, which differs between the two cameras and so never matches. Measured on 15
-frames each (BENCHMARKS.md, 2026-12-21, eighth sitting): the right image's extraction costs 0.65x
-(1280x720, sigma 4 noise) to 0.75x (752x480), and 0.5 % (noisy) to 5 % (static_book) fewer
-left keypoints get a stereo match.
-
 The overlap is partial: about a third to a half of an extraction holds the GIL (OpenCV builds a
 Python ``KeyPoint`` object per FAST corner and per described keypoint, and the glue between the
 calls is Python), so on two cores the pair costs roughly 0.75x (752x480) to 0.95x (1280x720) of
@@ -26,7 +18,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from edge.features.orb import LazyMask, OrbConfig, OrbExtractor
 from edge.features.pyramid import ImagePyramid
@@ -61,8 +53,6 @@ class StereoFrontend:
         stereo: stereo matching settings.
         parallel: extract the right image in a worker thread while the left one is extracted in
             the caller's thread. Call :meth:`close` (or use ``with``) to stop the worker.
-        right_weak_corners: also take the right image's low-threshold corners (ORB-SLAM2's
-            way; off by default, see above).
     """
 
     def __init__(
@@ -71,13 +61,10 @@ class StereoFrontend:
         orb: OrbConfig | None = None,
         stereo: StereoMatchConfig | None = None,
         parallel: bool = True,
-        right_weak_corners: bool = False,
     ) -> None:
         self.camera = camera
         self._left = OrbExtractor(orb)
-        left_cfg = self._left.config
-        self._right = OrbExtractor(
-            left_cfg if right_weak_corners else replace(left_cfg, fast_low=left_cfg.fast_high))
+        self._right = OrbExtractor(orb)
         self._stereo = stereo or StereoMatchConfig()
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="orb-right") if parallel else None
 

@@ -366,10 +366,7 @@ class OrbExtractor:
         return fast.corner_scores(img, xy)
 
     def _choose_one_pass(self, lvl: int) -> bool:
-        """Whether level ``lvl`` of this image runs FAST once (see :meth:`_level_candidates`):
-        always when the two thresholds are one (no weak corners: one pass is all of it)."""
-        if self.config.fast_low >= self.config.fast_high:
-            return True
+        """Whether level ``lvl`` of this image runs FAST once (see :meth:`_level_candidates`)."""
         one, two = self._pass_ms.get((lvl, True)), self._pass_ms.get((lvl, False))
         if one is None or two is None:
             if (one is None) != (two is None) and self._images % _RETRY_EVERY == 0:
