@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from edge import jit
 from edge.features import fast, orientation, rbrief
 from edge.features.grid import CellGrid, spread_over_grid_groups
+from edge.features.noise import noise_sigma
 from edge.features.orientation import HALF_PATCH, intensity_centroid_angle
 from edge.features.pyramid import ImagePyramid, build_pyramid
 from edge.features.types import DESCRIPTOR_BYTES, N_LEVELS, SCALE_FACTOR, Keypoints
@@ -71,6 +72,8 @@ _ONE_PASS_EMPTY = 0.5
 _COST_SMOOTHING = 0.2
 #: Every this many images a level tries the way it does not use (its time may have changed).
 _RETRY_EVERY = 16
+#: Every this many images the levels' noise is measured again (FAST's low thresholds).
+_NOISE_EVERY = 16
 #: Reference image area for the default keypoint count.
 REFERENCE_SIZE = (752, 480)
 #: Keypoints wanted at the reference size (ORB-SLAM2 uses 1200 on EuRoC's 752x480; scaled by area
@@ -142,6 +145,11 @@ class OrbConfig:
     n_levels: int = N_LEVELS
     fast_high: int = 20
     fast_low: int = 7
+    #: FAST's low threshold on a level is at least this many times the noise sigma measured on
+    #: it (:mod:`edge.features.noise`), at most ``fast_high``: on a clean image it stays
+    #: ``fast_low`` (ORB-SLAM2's 7), on a camera-like one its noise corners are not taken.
+    #: None: always ``fast_low``.
+    noise_floor: float | None = 3.0
     cell_px: float = 30.0
     #: descriptors by :mod:`edge.features.rbrief`'s compiled kernel when numba is installed
     #: (the same output as OpenCV's ``ORB.compute``, under half its cost)
@@ -161,7 +169,10 @@ class OrbExtractor:
         if c.fast_low > c.fast_high:
             raise ValueError("OrbConfig: fast_low must not exceed fast_high")
         self._fast_high = cv2.FastFeatureDetector.create(c.fast_high, True)
-        self._fast_low = cv2.FastFeatureDetector.create(c.fast_low, True)
+        self._fast: dict[int, cv2.FastFeatureDetector] = {c.fast_high: self._fast_high}
+        #: FAST's low threshold per level (:attr:`OrbConfig.noise_floor`), set on the first
+        #: image and again every :data:`_NOISE_EVERY` images.
+        self.low_thresholds: list[int] = []
         #: Candidates and stage times of the last :meth:`extract` (benchmarks, tests).
         self.stats = ExtractStats()
         #: Per level, the share of empty cells on the last image (chooses how to run FAST
@@ -241,6 +252,8 @@ class OrbExtractor:
         c = self.config
         self.stats.strong = self.stats.weak = 0
         self._images += 1
+        if self._images % _NOISE_EVERY == 1 or len(self.low_thresholds) != len(pyramid.levels):
+            self.low_thresholds = [self._low_threshold(img) for img in pyramid.levels]
         kps: list[cv2.KeyPoint] = []
         parts: list[tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]] = []
         levels: list[NDArray[np.int64]] = []
@@ -292,7 +305,8 @@ class OrbExtractor:
         one_pass = self._choose_one_pass(lvl)
         t0 = time.thread_time()
         if one_pass:
-            found: Sequence[cv2.KeyPoint] = self._fast_low.detect(img[o : lh - o, o : lw - o])
+            found: Sequence[cv2.KeyPoint] = self._fast_low(lvl).detect(
+                img[o : lh - o, o : lw - o])
             xy = _points(found, o, o)
             resp = self._scores(img, found, xy)
             cell = grid.cell_of(xy)
@@ -317,7 +331,7 @@ class OrbExtractor:
             spans = _empty_cell_spans(grid, occupied, (o, o, lw - o, lh - o))
             weak_lists, span_of = [], []
             for i, (x0, y0, x1, y1) in enumerate(spans.rects.tolist()):
-                weak = self._fast_low.detect(img[y0:y1, x0:x1])
+                weak = self._fast_low(lvl).detect(img[y0:y1, x0:x1])
                 if weak:
                     weak_lists.append(weak)
                     span_of.append(np.full(len(weak), i, dtype=np.intp))
@@ -365,8 +379,27 @@ class OrbExtractor:
             return _responses(found)
         return fast.corner_scores(img, xy)
 
+    def _low_threshold(self, img: GrayImage) -> int:
+        """FAST's low threshold for a level image (see :attr:`OrbConfig.noise_floor`)."""
+        c = self.config
+        if c.noise_floor is None:
+            return c.fast_low
+        floor = round(c.noise_floor * noise_sigma(img))
+        return int(min(c.fast_high, max(c.fast_low, floor)))
+
+    def _fast_low(self, lvl: int) -> cv2.FastFeatureDetector:
+        """The low-threshold FAST detector of level ``lvl`` (one per threshold in use)."""
+        t = self.low_thresholds[lvl]
+        det = self._fast.get(t)
+        if det is None:
+            det = self._fast[t] = cv2.FastFeatureDetector.create(t, True)
+        return det
+
     def _choose_one_pass(self, lvl: int) -> bool:
-        """Whether level ``lvl`` of this image runs FAST once (see :meth:`_level_candidates`)."""
+        """Whether level ``lvl`` of this image runs FAST once (see :meth:`_level_candidates`):
+        always when its two thresholds are one (no weak corners: one pass is all of it)."""
+        if self.low_thresholds[lvl] >= self.config.fast_high:
+            return True
         one, two = self._pass_ms.get((lvl, True)), self._pass_ms.get((lvl, False))
         if one is None or two is None:
             if (one is None) != (two is None) and self._images % _RETRY_EVERY == 0:

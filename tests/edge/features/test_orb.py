@@ -189,21 +189,21 @@ def test_strong_candidates_are_exactly_what_fast_at_the_high_threshold_finds(
 
 
 def _one_pass_candidates(
-    pyramid: object, fast_low: int = 7, fast_high: int = 20, cell_px: float = 30.0
+    pyramid: object, fast_low: list[int], fast_high: int = 20, cell_px: float = 30.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The definition the extractor implements faster: ONE FAST pass at the low threshold over
-    each level's interior, weak corners kept only in cells without a strong one. Returns the
-    level positions, scores and levels in FAST's order."""
+    """The definition the extractor implements faster: ONE FAST pass at the level's low
+    threshold (``fast_low[level]``) over each level's interior, weak corners kept only in cells
+    without a strong one. Returns the level positions, scores and levels in FAST's order."""
     from edge.features.grid import CellGrid
     from edge.features.orb import EDGE_PX
 
-    det = cv2.FastFeatureDetector.create(fast_low, True)
     xys, resps, lvls = [], [], []
     for lvl, img in enumerate(pyramid.levels):  # type: ignore[attr-defined]
         lh, lw = img.shape
         if lh <= 2 * EDGE_PX + 1 or lw <= 2 * EDGE_PX + 1:
             continue
         o = EDGE_PX - 3
+        det = cv2.FastFeatureDetector.create(fast_low[lvl], True)
         kps = det.detect(img[o : lh - o, o : lw - o])
         if not kps:
             continue
@@ -228,7 +228,8 @@ def test_candidates_equal_one_low_threshold_pass_filtered_by_cell(
     # Two passes run the low threshold only on cells without a strong corner, in padded
     # rectangles; either way the result must be exactly that of one low-threshold pass over the
     # whole level (same corners, same order), on an image with flat areas (few strong cells)
-    # and noise (many weak corners).
+    # and noise (many weak corners). The low threshold is ORB-SLAM2's 7 where the level is
+    # clean and raised above the noise where it is not (sigma 4: on the finest levels).
     rng = np.random.default_rng(3)
     img = image.astype(np.float32)
     img[:, :300] = cv2.GaussianBlur(img[:, :300], (0, 0), 6.0)  # weak texture on the left
@@ -242,7 +243,12 @@ def test_candidates_equal_one_low_threshold_pass_filtered_by_cell(
     cand = ex._candidates(pyramid)
     assert cand is not None
     _, xy, resp, level, _ = cand
-    ref_xy, ref_resp, ref_level = _one_pass_candidates(pyramid)
+    low = ex.low_thresholds
+    if noise == 4.0:
+        assert low[0] >= 11 and low[-1] == 7, low
+    else:
+        assert low == [7] * N_LEVELS, low
+    ref_xy, ref_resp, ref_level = _one_pass_candidates(pyramid, low)
     assert (resp < 20).sum() > 100  # the weak pass did find corners
     np.testing.assert_array_equal(level, ref_level)
     np.testing.assert_array_equal(xy, ref_xy)
