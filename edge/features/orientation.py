@@ -61,16 +61,16 @@ def _moments_kernel(image: Any, x: Any, y: Any, half_widths: Any, out: Any) -> N
     r = (half_widths.shape[0] - 1) // 2
     for i in range(x.shape[0]):
         c = np.uint64(y[i] * w + x[i])  # unsigned: no negative-index wraparound per read
-        m10 = 0
-        m01 = 0
-        for u in range(1, r + 1):  # the centre row
-            du = np.uint64(u)
-            m10 += u * (np.int32(flat[c + du]) - np.int32(flat[c - du]))
+        m10: Any = 0
+        m01: Any = 0
+        for uc in range(1, r + 1):  # the centre row
+            du = np.uint64(uc)
+            m10 += uc * (np.int32(flat[c + du]) - np.int32(flat[c - du]))
         for v in range(1, r + 1):
             hw = half_widths[r + v]
             lo = c - np.uint64(v * w)  # row -v (up)
             hi = c + np.uint64(v * w)  # row +v (down)
-            dv = np.int32(flat[hi]) - np.int32(flat[lo])
+            dv: Any = np.int32(flat[hi]) - np.int32(flat[lo])
             for uu in range(1, hw + 1):
                 u = np.uint64(uu)
                 a_p = np.int32(flat[hi + u])
