@@ -7,6 +7,16 @@ removes left keypoints on dynamic pixels *before* the per-level quotas are fille
 count is met from static pixels, and before stereo matching), then matches left to right.
 Inputs must be rectified.
 
+The right image's keypoints serve only as stereo candidates, and its FAST low threshold is
+raised above its measured sensor noise (:data:`RIGHT_NOISE_FLOOR` sigma,
+:attr:`OrbConfig.noise_floor`): the weak corners below it are mostly noise, which differs between
+the cameras and never matches. On clean images nothing changes (ORB-SLAM2's 7 stays); on the
+sigma 4, 1280x720 robot recordings the right image's extraction costs 0.86x and 1-2 % more left
+keypoints get a stereo match. The left image keeps ORB-SLAM2's threshold: raised there too, the
+low-contrast corners the monocular map lives on went with the noise (BENCHMARKS.md,
+2026-12-21, eighth sitting: the monocular hard_robot with the gt mask lost tracking in 2 of 3
+runs, against 0 of 3).
+
 The overlap is partial: about a third to a half of an extraction holds the GIL (OpenCV builds a
 Python ``KeyPoint`` object per FAST corner and per described keypoint, and the glue between the
 calls is Python), so on two cores the pair costs roughly 0.75x (752x480) to 0.95x (1280x720) of
@@ -18,13 +28,16 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from edge.features.orb import LazyMask, OrbConfig, OrbExtractor
 from edge.features.pyramid import ImagePyramid
 from edge.features.stereo_match import StereoMatchConfig, match_stereo
 from edge.features.types import Keypoints, StereoKeypoints
 from edge.types import BoolMask, GrayImage, RectifiedCamera
+
+#: The right image's FAST low threshold is at least this many times its noise sigma.
+RIGHT_NOISE_FLOOR = 3.0
 
 
 @dataclass(frozen=True)
@@ -53,6 +66,8 @@ class StereoFrontend:
         stereo: stereo matching settings.
         parallel: extract the right image in a worker thread while the left one is extracted in
             the caller's thread. Call :meth:`close` (or use ``with``) to stop the worker.
+        right_noise_floor: the right image's :attr:`OrbConfig.noise_floor` (None: ORB-SLAM2's
+            fixed low threshold there too).
     """
 
     def __init__(
@@ -61,10 +76,11 @@ class StereoFrontend:
         orb: OrbConfig | None = None,
         stereo: StereoMatchConfig | None = None,
         parallel: bool = True,
+        right_noise_floor: float | None = RIGHT_NOISE_FLOOR,
     ) -> None:
         self.camera = camera
         self._left = OrbExtractor(orb)
-        self._right = OrbExtractor(orb)
+        self._right = OrbExtractor(replace(self._left.config, noise_floor=right_noise_floor))
         self._stereo = stereo or StereoMatchConfig()
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="orb-right") if parallel else None
 

@@ -10,12 +10,15 @@ Per image:
    or, where that was slower on the last images (mostly empty cells), as one FAST(7) pass whose
    weak corners in occupied cells are dropped (same corners: FAST's score does not depend on
    the threshold). Weak corners around strong ones (edges, sensor noise) then cost nothing: on
-   a contrasted noisy texture at 1280x720 this halves the extraction;
+   a contrasted noisy texture at 1280x720 this halves the extraction. Optionally the low
+   threshold is raised above the level's measured sensor noise (``OrbConfig.noise_floor``; the
+   stereo front end's right image);
 3. per level, a quota of keypoints (a geometric series over levels, as ORB-SLAM2 does) spread over
    the cells, round-robin, strongest first (:func:`edge.features.grid.spread_over_grid_groups`,
    all levels in one pass); what a level cannot fill passes on to the next one, so a fine texture
    that has no corners at full resolution still yields the target count;
-4. orientation by intensity centroid over a disc of radius 15 on the level image (vectorised);
+4. orientation by intensity centroid over a disc of radius 15 on the level image (a compiled
+   kernel, :mod:`edge.features.orientation`);
 5. rBRIEF descriptors of the level blurred by a 7x7 Gaussian (sigma 2), as ORB-SLAM2 does:
    :mod:`edge.features.rbrief`'s compiled kernel, bit for bit OpenCV's ``cv2.ORB.compute``
    (which is used where numba is not installed, or with ``OrbConfig(compiled=False)``).
@@ -145,11 +148,12 @@ class OrbConfig:
     n_levels: int = N_LEVELS
     fast_high: int = 20
     fast_low: int = 7
-    #: FAST's low threshold on a level is at least this many times the noise sigma measured on
-    #: it (:mod:`edge.features.noise`), at most ``fast_high``: on a clean image it stays
-    #: ``fast_low`` (ORB-SLAM2's 7), on a camera-like one its noise corners are not taken.
-    #: None: always ``fast_low``.
-    noise_floor: float | None = 3.0
+    #: When set, FAST's low threshold on a level is at least this many times the noise sigma
+    #: measured on it (:mod:`edge.features.noise`), at most ``fast_high``: on a clean image it
+    #: stays ``fast_low`` (ORB-SLAM2's 7), on a camera-like one its noise corners are not
+    #: taken. None (the default): always ``fast_low``. The stereo front end sets it for the
+    #: right image only (:mod:`edge.features.frontend`).
+    noise_floor: float | None = None
     cell_px: float = 30.0
     #: descriptors by :mod:`edge.features.rbrief`'s compiled kernel when numba is installed
     #: (the same output as OpenCV's ``ORB.compute``, under half its cost)

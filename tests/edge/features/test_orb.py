@@ -235,8 +235,11 @@ def test_candidates_equal_one_low_threshold_pass_filtered_by_cell(
     img[:, :300] = cv2.GaussianBlur(img[:, :300], (0, 0), 6.0)  # weak texture on the left
     img += rng.standard_normal(img.shape).astype(np.float32) * noise
     img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    ex = OrbExtractor()
+    ex = OrbExtractor(OrbConfig(noise_floor=3.0))
     pyramid = ex.extract(img8)[1]
+    default = OrbExtractor()  # ORB-SLAM2's fixed low threshold, noise or not
+    default.extract(img8)
+    assert default.low_thresholds == [7] * N_LEVELS
     ex._pass_ms = {(lvl, way): 0.0 if way == one_pass else 1.0
                    for lvl in range(N_LEVELS) for way in (False, True)}
     ex._images = 1  # not a retry image: each level takes the "cheaper" way set above

@@ -166,3 +166,43 @@ def test_the_compiled_window_costs_give_the_same_matches_as_numpys(
     assert compiled.matched.sum() > 500
     np.testing.assert_array_equal(compiled.u_right, vectorised.u_right)
     np.testing.assert_array_equal(compiled.depth_m, vectorised.depth_m)
+
+
+@pytest.mark.parametrize("noise", [0.0, 4.0])
+def test_the_right_images_noise_floor_drops_noise_corners_and_keeps_the_stereo_matches(
+    noise: float,
+) -> None:
+    # A plane of known disparity whose left half has low contrast (weak corners only there),
+    # clean and with camera-like noise (sigma 4, a fresh draw per camera). The right image's
+    # FAST low threshold raised above its noise (the front end's default) must leave a clean
+    # pair exactly as ORB-SLAM2's fixed threshold does, and on the noisy one take far fewer weak
+    # corners there while matching at least as many left keypoints, as accurately; the left
+    # image is searched as ORB-SLAM2 does either way.
+    d = 23.4
+    left, right = plane_pair(480, 752, (0.0, 0.0, d), seed=7)
+    rng = np.random.default_rng(2)
+    pair = []
+    for img in (left, right):
+        f = img.astype(np.float32)
+        f[:, :376] = 128.0 + 0.25 * (f[:, :376] - 128.0)
+        f += rng.normal(0.0, noise, f.shape).astype(np.float32)
+        pair.append(np.clip(np.rint(f), 0, 255).astype(np.uint8))
+    with StereoFrontend(CAM, parallel=False) as floor, \
+            StereoFrontend(CAM, parallel=False, right_noise_floor=None) as fixed:
+        a = floor.process(*pair).stereo
+        weak_a = floor._right.stats.weak
+        b = fixed.process(*pair).stereo
+        weak_b = fixed._right.stats.weak
+        raised = floor._right.low_thresholds[0]
+        assert floor._left.low_thresholds == [7] * len(floor._left.low_thresholds)
+    np.testing.assert_array_equal(a.left.xy, b.left.xy)
+    if noise == 0.0:
+        assert raised == 7
+        np.testing.assert_array_equal(a.u_right, b.u_right)
+        return
+    assert raised >= 11
+    assert weak_a < 0.5 * weak_b
+    assert a.matched.sum() >= b.matched.sum()
+    err = np.abs(_errors(a, (0.0, 0.0, d)))
+    assert np.median(err) < 0.25
+    assert (err > LEVEL_SCALE[a.left.octave[a.matched]]).mean() < 0.03
