@@ -257,7 +257,7 @@ class OrbExtractor:
         self.stats.strong = self.stats.weak = 0
         self._images += 1
         if self._images % _NOISE_EVERY == 1 or len(self.low_thresholds) != len(pyramid.levels):
-            self.low_thresholds = [self._low_threshold(img) for img in pyramid.levels]
+            self.low_thresholds = self._low_thresholds(pyramid)
         kps: list[cv2.KeyPoint] = []
         parts: list[tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]] = []
         levels: list[NDArray[np.int64]] = []
@@ -383,13 +383,20 @@ class OrbExtractor:
             return _responses(found)
         return fast.corner_scores(img, xy)
 
-    def _low_threshold(self, img: GrayImage) -> int:
-        """FAST's low threshold for a level image (see :attr:`OrbConfig.noise_floor`)."""
+    def _low_thresholds(self, pyramid: ImagePyramid) -> list[int]:
+        """FAST's low threshold per level (see :attr:`OrbConfig.noise_floor`). White noise
+        only shrinks from a level to the next (each is a smoothed resampling of the one
+        before), so the levels are measured finest first until one needs no raise."""
         c = self.config
+        out = [c.fast_low] * len(pyramid.levels)
         if c.noise_floor is None:
-            return c.fast_low
-        floor = round(c.noise_floor * noise_sigma(img))
-        return int(min(c.fast_high, max(c.fast_low, floor)))
+            return out
+        for lvl, img in enumerate(pyramid.levels):
+            floor = round(c.noise_floor * noise_sigma(img))
+            if floor <= c.fast_low:
+                break
+            out[lvl] = int(min(c.fast_high, floor))
+        return out
 
     def _fast_low(self, lvl: int) -> cv2.FastFeatureDetector:
         """The low-threshold FAST detector of level ``lvl`` (one per threshold in use)."""
