@@ -16,10 +16,10 @@ taken in order; the pool does not reorder.
 
 Workers are started with ``spawn`` (safe next to the caller's threads), ignore SIGINT (the
 caller's own shutdown handling stops them: a Ctrl-C in a terminal reaches the whole process
-group) and run numpy's BLAS and OpenCV in their own thread. SIGTERM keeps its default: when a
-worker dies, the pool ends the others with it (a worker ignoring it would hang that), so a
-service manager should send SIGTERM to the main process only (systemd: ``KillMode=mixed``). A
-worker that dies is one clear :class:`FrontendPoolError`, not a hang.
+group) and run numpy's BLAS in their own thread. SIGTERM keeps its default: when a worker dies,
+the pool ends the others with it (a worker ignoring it would hang that), so a service manager
+should send SIGTERM to the main process only (systemd: ``KillMode=mixed``). A worker that dies
+is one clear :class:`FrontendPoolError`, not a hang.
 """
 
 from __future__ import annotations
@@ -35,7 +35,6 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from edge.errors import EdgeError
@@ -134,10 +133,6 @@ def _start_worker(camera: RectifiedCamera, orb: OrbConfig, stereo: StereoMatchCo
     # SIGTERM keeps its default: the pool ends its workers with it when one of them died.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     limit_blas_threads(1)
-    # One worker is one core's worth of work: OpenCV's own threads (resize, filters) would
-    # only contend with the other workers and the tracker (BENCHMARKS.md, 2026-12-21, eighth
-    # sitting: the whole loop 1.05x faster with one).
-    cv2.setNumThreads(1)
     keep_freed_memory()
     _Worker.frames = SharedFrames(frames[1], camera.height, camera.width, frames[0])
     _Worker.frontend = StereoFrontend(camera, orb, stereo, parallel=False)

@@ -350,7 +350,8 @@ class OrbExtractor:
                 take = np.flatnonzero(~occupied[wcell] & (wcell >= spans.first[span])
                                       & (wcell < spans.last[span]))
                 if take.size:
-                    taken = [weak_all[i] for i in take.tolist()]
+                    taken = ([weak_all[i] for i in take.tolist()] if self._keep_objects
+                             else [])
                     xy = np.concatenate((xy, wxy[take]))
                     cell = np.concatenate((cell, wcell[take]))
                     resp = np.concatenate((resp, self._scores(img, taken, wxy[take])))
