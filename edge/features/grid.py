@@ -13,9 +13,12 @@ its own quota.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from edge import jit
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,14 @@ def spread_over_grid_groups(
     n = cell.shape[0]
     if n == 0:
         return np.zeros(0, dtype=np.intp)
+    if jit.AVAILABLE:
+        cell64 = np.ascontiguousarray(cell, np.int64)
+        group64 = np.ascontiguousarray(group, np.int64)
+        out = np.empty(n, np.int64)
+        m = _spread_kernel(cell64, group64, np.rint(response).astype(np.int64),
+                           np.ascontiguousarray(n_keep, np.int64), int(cell64.max()) + 1,
+                           int(group64.max()) + 1, out)
+        return out[:m].astype(np.intp)
     r = np.rint(response).astype(np.int64)
     r_span = int(r.max()) + 1
     weak_first = r_span - 1 - r  # ascending = strongest first
@@ -102,3 +113,70 @@ def spread_over_grid_groups(
     group_start = np.searchsorted(g_sorted, np.arange(n_keep.shape[0]))
     position = np.arange(n) - group_start[g_sorted]
     return order[position < n_keep[g_sorted]].astype(np.intp)
+
+
+def warm_up() -> None:
+    """Load (or compile) the selection kernel now (see :func:`edge.features.orb.warm_up`)."""
+    if jit.AVAILABLE:
+        one = np.zeros(1, np.int64)
+        spread_over_grid_groups(one, one, np.zeros(1, np.float32), one + 1)
+
+
+@jit.kernel
+def _counting_order(key: Any, n_keys: int, order_in: Any, out: Any, counts: Any) -> None:
+    """``out`` = ``order_in`` stably sorted by ``key[order_in]`` (keys in ``[0, n_keys)``)."""
+    counts[: n_keys + 1] = 0
+    for j in range(order_in.shape[0]):
+        counts[key[order_in[j]] + 1] += 1
+    for k in range(n_keys):
+        counts[k + 1] += counts[k]
+    for j in range(order_in.shape[0]):
+        i = order_in[j]
+        k = key[i]
+        out[counts[k]] = i
+        counts[k] += 1
+
+
+@jit.kernel
+def _spread_kernel(cell: Any, group: Any, r: Any, n_keep: Any, n_cells: int, n_groups: int,
+                   out: Any) -> int:
+    """:func:`spread_over_grid_groups` by stable counting sorts (the numpy code's two stable
+    argsorts, as radix passes: the same order, ties by index alike); fills ``out`` and returns
+    how many it chose."""
+    n = cell.shape[0]
+    r_span = 1
+    for i in range(n):
+        r_span = max(r_span, r[i] + 1)
+    weak = np.empty(n, np.int64)
+    for i in range(n):
+        weak[i] = r_span - 1 - r[i]  # ascending = strongest first
+    idx = np.arange(n)
+    a = np.empty(n, np.int64)
+    b = np.empty(n, np.int64)
+    counts = np.empty(max(n_cells, r_span, n, n_groups) + 2, np.int64)
+    _counting_order(weak, r_span, idx, a, counts)
+    _counting_order(cell, n_cells, a, b, counts)  # by cell, then strength, then index
+    rank = np.empty(n, np.int64)
+    prev = -1
+    start = 0
+    max_rank = 0
+    for j in range(n):
+        c = cell[b[j]]
+        if c != prev:
+            prev = c
+            start = j
+        rank[b[j]] = j - start
+        max_rank = max(max_rank, j - start)
+    _counting_order(weak, r_span, idx, a, counts)
+    _counting_order(rank, max_rank + 1, a, b, counts)
+    _counting_order(group, n_groups, b, a, counts)  # by group, rank, strength, index
+    taken = np.zeros(n_groups, np.int64)
+    m = 0
+    for j in range(n):
+        i = a[j]
+        g = group[i]
+        if taken[g] < n_keep[g]:
+            taken[g] += 1
+            out[m] = i
+            m += 1
+    return m

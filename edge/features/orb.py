@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 from edge import jit
 from edge.features import fast, orientation, rbrief
 from edge.features.grid import CellGrid, spread_over_grid_groups
+from edge.features.grid import warm_up as warm_up_grid
 from edge.features.noise import noise_sigma
 from edge.features.orientation import HALF_PATCH, intensity_centroid_angle
 from edge.features.pyramid import ImagePyramid, build_pyramid
@@ -91,6 +92,7 @@ def warm_up() -> None:
     rbrief.warm_up()
     fast.warm_up()
     orientation.warm_up()
+    warm_up_grid()
 
 
 def features_for_size(

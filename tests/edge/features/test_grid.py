@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from edge.features.grid import CellGrid, spread_over_grid, spread_over_grid_groups
 
@@ -41,3 +42,25 @@ def test_groups_are_spread_as_if_each_were_alone() -> None:
         assert got[group[got] == g].tolist() == alone.tolist()
     # A group asking for nothing gets nothing; one asking for more gets all it has.
     assert spread_over_grid_groups(cell, group, resp, np.array([0, 99])).tolist() == [6, 4, 5, 8, 3]
+
+
+def test_the_compiled_selection_is_numpys_to_the_index(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Random candidates with many ties (scores 0..39 over a few cells), several groups, quotas
+    # from none to all: the counting-sort kernel must choose the same candidates in the same
+    # order as the numpy code (ties by index).
+    from edge import jit
+
+    assert jit.AVAILABLE
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n = int(rng.integers(1, 3000))
+        n_groups, per = int(rng.integers(1, 9)), int(rng.integers(1, 60))
+        group = np.sort(rng.integers(0, n_groups, n)).astype(np.int64)
+        cell = group * per + rng.integers(0, per, n)
+        resp = rng.integers(0, 40, n).astype(np.float32)
+        keep = rng.integers(0, n + 1, n_groups).astype(np.int64)
+        got = spread_over_grid_groups(cell, group, resp, keep)
+        with monkeypatch.context() as m:
+            m.setattr(jit, "AVAILABLE", False)
+            want = spread_over_grid_groups(cell, group, resp, keep)
+        np.testing.assert_array_equal(got, want)
