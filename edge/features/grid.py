@@ -150,12 +150,12 @@ def _spread_kernel(cell: Any, group: Any, r: Any, n_keep: Any, n_cells: int, n_g
     weak = np.empty(n, np.int64)
     for i in range(n):
         weak[i] = r_span - 1 - r[i]  # ascending = strongest first
-    idx = np.arange(n)
+    by_strength = np.empty(n, np.int64)
     a = np.empty(n, np.int64)
     b = np.empty(n, np.int64)
     counts = np.empty(max(n_cells, r_span, n, n_groups) + 2, np.int64)
-    _counting_order(weak, r_span, idx, a, counts)
-    _counting_order(cell, n_cells, a, b, counts)  # by cell, then strength, then index
+    _counting_order(weak, r_span, np.arange(n), by_strength, counts)  # strongest first
+    _counting_order(cell, n_cells, by_strength, b, counts)  # by cell, strength, index
     rank = np.empty(n, np.int64)
     prev = -1
     start = 0
@@ -167,8 +167,7 @@ def _spread_kernel(cell: Any, group: Any, r: Any, n_keep: Any, n_cells: int, n_g
             start = j
         rank[b[j]] = j - start
         max_rank = max(max_rank, j - start)
-    _counting_order(weak, r_span, idx, a, counts)
-    _counting_order(rank, max_rank + 1, a, b, counts)
+    _counting_order(rank, max_rank + 1, by_strength, b, counts)  # by rank, strength, index
     _counting_order(group, n_groups, b, a, counts)  # by group, rank, strength, index
     taken = np.zeros(n_groups, np.int64)
     m = 0

@@ -43,9 +43,7 @@ def noise_sigma(image: GrayImage) -> float:
     step = BAND_STEP if h >= 2 * BAND_STEP else h
     responses = []
     for y0 in range(0, h - 2, step):
-        band = image[y0 : min(h, y0 + BAND_ROWS + 2)]
-        if band.shape[0] < 3:
-            continue
+        band = image[y0 : min(h, y0 + BAND_ROWS + 2)]  # 3 rows at least: y0 <= h - 3
         r = cv2.filter2D(band, cv2.CV_16S, KERNEL, borderType=cv2.BORDER_REPLICATE)
         responses.append(r[1:-1, 1:-1].ravel())
     flat = np.abs(np.concatenate(responses).astype(np.int32))

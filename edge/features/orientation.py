@@ -27,10 +27,18 @@ from edge.types import GrayImage
 HALF_PATCH = 15
 
 
+def _disc(radius: int) -> NDArray[np.bool_]:
+    """``(2r+1, 2r+1)`` bool: the centroid disc, rows ``v`` and columns ``u`` from ``-r`` to
+    ``r`` (the usual "integer circle" ``u**2 + v**2 <= r**2 + r``)."""
+    v, u = np.mgrid[-radius : radius + 1, -radius : radius + 1]
+    inside: NDArray[np.bool_] = (u * u + v * v) <= radius * radius + radius
+    return inside
+
+
 def _disc_weights(radius: int) -> NDArray[np.float32]:
     """``((2r+1)**2, 2)`` float32: the flattened ``u`` and ``v`` weights of the centroid disc."""
     v, u = np.mgrid[-radius : radius + 1, -radius : radius + 1]
-    inside = (u * u + v * v) <= radius * radius + radius  # the usual "integer circle"
+    inside = _disc(radius)
     wu = np.where(inside, u, 0).astype(np.float32).ravel()
     wv = np.where(inside, v, 0).astype(np.float32).ravel()
     return np.stack([wu, wv], axis=1)
@@ -41,10 +49,7 @@ _WEIGHTS = _disc_weights(HALF_PATCH)
 
 def _disc_half_widths(radius: int) -> NDArray[np.int64]:
     """``(2r+1,)`` int64: per row ``v`` of the disc, the largest ``|u|`` inside it."""
-    v = np.arange(-radius, radius + 1)
-    u = np.arange(radius + 1)
-    inside = (u[None, :] ** 2 + v[:, None] ** 2) <= radius * radius + radius
-    return (inside.sum(axis=1) - 1).astype(np.int64)
+    return ((_disc(radius).sum(axis=1) - 1) // 2).astype(np.int64)
 
 
 _HALF_WIDTHS = _disc_half_widths(HALF_PATCH)
