@@ -36,6 +36,7 @@ import onnxruntime as ort
 from numpy.typing import NDArray
 
 from edge.errors import ModelError
+from edge.mask import area
 from edge.mask.drop_threshold import check_threshold
 from edge.mask.manifest import PRECISIONS, ModelManifest
 from edge.mask.margin import grow
@@ -136,6 +137,7 @@ class OnnxMask:
         self._input = np.zeros((1, 1, h, w), dtype=np.float32)
         self._scale = np.float32(1.0 / (255.0 * manifest.std))
         self._offset = np.float32(manifest.mean / manifest.std)
+        area.warm_up()
         self.probe_ms = self._probe()
         self.precision = choose_precision(self.probe_ms)
         self._session = self._sessions[self.precision]
@@ -210,11 +212,10 @@ class OnnxMask:
 
     # -- per frame ------------------------------------------------------------------------------
     def probability(self, left: GrayImage) -> F32:
-        """``prob_dynamic`` of ``left`` at the network's size, float32 ``(H, W)``."""
-        m = self.manifest
+        """``prob_dynamic`` of ``left`` at the network's size, float32 ``(H, W)``; ``left``
+        shrunk by area averaging on the way in (:mod:`edge.mask.area`)."""
         t0 = time.perf_counter()
-        small = cv2.resize(left, (m.width, m.height), interpolation=cv2.INTER_AREA)
-        self._normalise(np.asarray(small, dtype=np.uint8))
+        area.shrink_normalised(left, self._input[0, 0], float(self._scale), float(self._offset))
         t1 = time.perf_counter()
         prob = self._run(self._session)[0, 0]
         t2 = time.perf_counter()
