@@ -302,3 +302,73 @@ def test_the_final_nets_dynamic_weight_reaches_its_training_and_only_its() -> No
         probs = infer(net, [s.image for s in samples], p)
         area[w] = float(np.mean([(pr > 0.5).mean() for pr in probs]))
     assert area[1.0] < 0.2 and area[8.0] > 0.8, area
+
+
+def _old_style_model(net: object, folder: Path, rec: Path) -> Path:
+    """A model as the trainer exported it before the output stride: upsampled in the graph,
+    no ``output.stride`` in the manifest."""
+    from training_offline.export import manifest as make_manifest
+
+    folder.mkdir()
+    fp32 = folder / "m.onnx"
+    export_fp32(net, P, fp32, levels=2, stride=1)  # type: ignore[arg-type]
+    man = make_manifest("m", fp32, None, P, 0.5,
+                        {"recordings": [{"path": str(rec)}], "config": {"width": P.width}},
+                        {}, {}, levels=2, stride=1)
+    del man["output"]["stride"]
+    path = folder / "m.json"
+    path.write_text(json.dumps(man))
+    return path
+
+
+def test_reexport_gives_the_same_network_at_stride_4_and_refuses_other_weights(
+        trained: tuple[object, Path, Path], tmp_path: Path) -> None:
+    import cv2
+    import onnxruntime as ort
+    import torch
+
+    from edge.mask.manifest import load_manifest
+    from edge.mask.model import OnnxMask
+    from edge.record.writer import RecordingWriter
+    from edge.sources.replay import open_replay
+    from edge.types import StereoFrame
+    from training_offline.reexport import main as reexport_main
+
+    net, _, _ = trained
+    frames = _disc_frames(6, 321)
+    with open_replay(Path("recordings/easy_car")) as src:
+        calib = src.calibration
+        h, w = src[0].left.shape
+    rec = tmp_path / "rec"  # the training recording: its frames calibrate int8
+    with RecordingWriter(rec, calib, encoding="png") as wr:
+        for i, s in enumerate(frames):
+            big = cv2.resize(s.image, (w, h), interpolation=cv2.INTER_LINEAR)
+            wr.write(StereoFrame(index=i, t_ns=i * 50_000_000, left=big, right=big))
+    path = _old_style_model(net, tmp_path / "model", rec)
+    weights = tmp_path / "final.pt"
+    torch.save(net.state_dict(), weights)  # type: ignore[attr-defined]
+    images = [s.image for s in frames]
+    before = onnx_infer(session(tmp_path / "model" / "m.onnx"), images, P)
+
+    other = train_net(_disc_frames(8, 5), TrainParams(**{**P.__dict__, "steps": 2, "seed": 9}))
+    wrong = tmp_path / "other.pt"
+    torch.save(other.state_dict(), wrong)
+    assert reexport_main([str(path), "--weights", str(wrong)]) == 2
+    assert "model_id" in json.loads(path.read_text())  # untouched
+    assert "stride" not in json.loads(path.read_text())["output"]
+
+    assert reexport_main([str(path), "--weights", str(weights)]) == 0
+    man = json.loads(path.read_text())
+    fp32 = tmp_path / "model" / "m.onnx"
+    assert man["output"]["stride"] == 4
+    assert man["files"]["fp32"]["sha256"] == file_sha256(fp32)
+    assert man["model_id"] == "m-" + file_sha256(fp32)[:8]
+    assert man["files"]["int8"]["sha256"] == file_sha256(tmp_path / "model" / "m.int8.onnx")
+    out = ort.InferenceSession(str(fp32), providers=["CPUExecutionProvider"]).get_outputs()[0]
+    assert list(out.shape) == [1, 1, P.input_h // 4, P.input_w // 4]
+    after = onnx_infer(session(fp32), images, P)
+    agree = [_iou(a > 0.5, b > 0.5) for a, b in zip(before, after, strict=True)]
+    assert min(agree) > 0.9 and np.mean(agree) > 0.93, agree  # a 40x24 output here
+    # the runtime reads it: the probability at the input size
+    mask = OnnxMask(load_manifest(path), precision="fp32")
+    assert mask.probability(images[0]).shape == (P.input_h, P.input_w)
