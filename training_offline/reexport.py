@@ -32,8 +32,9 @@ import torch
 
 from edge.errors import EdgeError
 from training_offline.export import export_fp32, onnx_infer, session
+from training_offline.frames import LeftImages
 from training_offline.model import OUTPUT_STRIDE, DeepLabLite
-from training_offline.requantise import check_frames, params_of, requantise
+from training_offline.requantise import params_of, requantise
 from training_offline.train import infer
 from training_offline.workdir import file_sha256, write_json
 
@@ -41,6 +42,20 @@ from training_offline.workdir import file_sha256, write_json
 SAME_NET = 1e-4
 #: Largest probability difference between the new graph and the weights (the trainer's bound).
 PARITY = 1e-3
+
+
+def _frames(man: dict[str, Any], h: int, w: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (h, w), dtype=np.uint8)]
+    for r in man["training"]["recordings"]:
+        rec = Path(r["path"])
+        if rec.exists():
+            v = LeftImages(rec)
+            try:
+                frames += [v[i] for i in range(0, len(v), max(1, len(v) // 8))]
+            finally:
+                v.close()
+    return frames
 
 
 def reexport(manifest_path: Path, weights: Path, evaluate: list[Path]) -> dict[str, Any]:
@@ -61,7 +76,7 @@ def reexport(manifest_path: Path, weights: Path, evaluate: list[Path]) -> dict[s
         raise EdgeError(f"{weights}: not the weights of a DeepLabLite(width={width}): "
                         f"{str(e).splitlines()[0]}") from None
     net.eval()
-    frames = check_frames(man)
+    frames = _frames(man, p.input_h, p.input_w)
 
     def diff(graph: Path, stride: int) -> float:
         a = infer(net, frames, p, levels=levels, stride=stride)

@@ -31,7 +31,8 @@ from onnx import helper, numpy_helper
 
 from edge.errors import EdgeError
 from training_offline.export import onnx_infer, session
-from training_offline.requantise import check_frames, params_of, requantise, run_manifest_tool
+from training_offline.frames import LeftImages
+from training_offline.requantise import params_of, requantise, run_manifest_tool
 from training_offline.workdir import file_sha256, write_json
 
 #: Largest difference allowed between the old and the new head's probabilities.
@@ -90,7 +91,16 @@ def rehead(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
     part = fp32.with_name(fp32.name + ".new")
     onnx.save(sigmoid_head(onnx.load(str(fp32))), str(part))
     p = params_of(man)
-    frames = check_frames(man)
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (p.input_h, p.input_w), dtype=np.uint8)]
+    for r in man["training"]["recordings"]:
+        rec = Path(r["path"])
+        if rec.exists():
+            v = LeftImages(rec)
+            try:
+                frames += [v[i] for i in range(0, len(v), max(1, len(v) // 8))]
+            finally:
+                v.close()
     old, new = session(fp32), session(part)
     diff = max(float(np.abs(onnx_infer(old, [f], p)[0] - onnx_infer(new, [f], p)[0]).max())
                for f in frames)

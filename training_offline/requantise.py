@@ -65,23 +65,6 @@ def params_of(man: dict[str, Any]) -> TrainParams:
                        std=float(man["normalisation"]["std"]))
 
 
-def check_frames(man: dict[str, Any]) -> list[NDArray[np.uint8]]:
-    """Frames to compare two graphs of a manifest's network on: one of noise at the input size,
-    and 8 or so of each training recording that is here."""
-    p = params_of(man)
-    rng = np.random.default_rng(0)
-    frames = [rng.integers(0, 256, (p.input_h, p.input_w), dtype=np.uint8)]
-    for r in man["training"]["recordings"]:
-        rec = Path(r["path"])
-        if rec.exists():
-            v = LeftImages(rec)
-            try:
-                frames += [v[i] for i in range(0, len(v), max(1, len(v) // 8))]
-            finally:
-                v.close()
-    return frames
-
-
 def requantise(manifest_path: Path, evaluate: list[Path]) -> dict[str, Any]:
     """Re-quantise the int8 network of ``manifest_path`` (see the module); returns the new
     manifest."""
