@@ -79,7 +79,7 @@ def test_an_output_stride_that_the_graph_or_the_input_does_not_have_is_refused(
     with pytest.raises(ModelError, match=r"is float32 \[1, 1, 6, 8\], not float32 "
                                          r"\[1, 1, 24, 32\].*stride 1"):
         OnnxMask(load_manifest(_edit(src, tmp_path / "a", {"output.stride": None})))
-    with pytest.raises(ModelError, match=r"output\.stride 5 does not divide the input size 32x24"):
+    with pytest.raises(ModelError, match="output.stride 5 does not divide the input size 32x24"):
         OnnxMask(load_manifest(_edit(src, tmp_path / "b", {"output.stride": 5})))
 
 
