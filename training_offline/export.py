@@ -1,8 +1,7 @@
 """Step 6, export: ONNX fp32, int8 (static, calibrated on training frames) and the manifest.
 
 The graph follows docs/mask_model.md: ``image (1,1,H,W)`` float32 normalised grey ->
-``prob_dynamic (1,1,H/4,W/4)`` (the decoder's own stride, ``output.stride`` 4 in the manifest;
-the caller upsamples it). int8 is onnxruntime's static quantisation in the QDQ format
+``prob_dynamic (1,1,H,W)``. int8 is onnxruntime's static quantisation in the QDQ format
 (U8S8: uint8 activations, int8 per-channel weights with ``reduce_range``; ``quant_pre_process``
 first; the ASPP's image-pooling branch left in float), calibrated on frames the network was
 trained on. Both files are written next to each
@@ -27,7 +26,7 @@ import torch
 from numpy.typing import NDArray
 
 from training_offline.dataset import normalise, resize_input
-from training_offline.model import OUTPUT_STRIDE, DeepLabLite, ProbDynamic
+from training_offline.model import DeepLabLite, ProbDynamic
 from training_offline.train import TrainParams
 
 log = logging.getLogger(__name__)
@@ -35,12 +34,10 @@ log = logging.getLogger(__name__)
 U8 = NDArray[np.uint8]
 
 
-def export_fp32(net: DeepLabLite, p: TrainParams, out: Path, levels: int = 1,
-                stride: int = OUTPUT_STRIDE) -> None:
-    """Write the fp32 ONNX graph, the network over ``levels`` pyramid levels with its output at
-    ``stride`` (:data:`~training_offline.model.OUTPUT_STRIDE`, or 1: upsampled to the input
-    inside the graph), to ``out`` (atomically)."""
-    model = ProbDynamic(net.eval().cpu(), levels, stride)
+def export_fp32(net: DeepLabLite, p: TrainParams, out: Path, levels: int = 1) -> None:
+    """Write the fp32 ONNX graph, the network over ``levels`` pyramid levels, to ``out``
+    (atomically)."""
+    model = ProbDynamic(net.eval().cpu(), levels)
     x = torch.zeros(1, 1, p.input_h, p.input_w)
     tmp = out.with_name(out.name + ".part")
     torch.onnx.export(model, (x,), str(tmp), input_names=["image"],
@@ -148,18 +145,13 @@ def session(path: Path, threads: int = 1) -> ort.InferenceSession:
 
 def onnx_infer(sess: ort.InferenceSession, images: Sequence[U8], p: TrainParams
                ) -> list[NDArray[np.float32]]:
-    """Dynamic probability of each full-size image through an ONNX session: the output at the
-    input size as the runtime makes it (``edge.mask.model.at_input_size``), then resized to
-    the image."""
+    """Dynamic probability of each full-size image through an ONNX session."""
     import cv2
-
-    from edge.mask.model import at_input_size
 
     out = []
     for im in images:
         x = normalise(resize_input(im, p.input_w, p.input_h)[None], p.mean, p.std)
-        prob = at_input_size(sess.run(["prob_dynamic"], {"image": x})[0][0, 0], p.input_h,
-                             p.input_w)
+        prob = sess.run(["prob_dynamic"], {"image": x})[0][0, 0]
         out.append(np.asarray(cv2.resize(prob, (im.shape[1], im.shape[0]),
                                           interpolation=cv2.INTER_LINEAR), np.float32))
     return out
@@ -194,7 +186,7 @@ def machine() -> str:
 
 def manifest(name: str, fp32: Path, int8: Path | None, p: TrainParams, threshold: float,
              training: dict[str, Any], metrics: dict[str, Any], latency: dict[str, Any],
-             levels: int = 1, stride: int = OUTPUT_STRIDE) -> dict[str, Any]:
+             levels: int = 1) -> dict[str, Any]:
     """The manifest of docs/mask_model.md."""
     from edge import __version__
     from training_offline.workdir import file_sha256
@@ -212,7 +204,7 @@ def manifest(name: str, fp32: Path, int8: Path | None, p: TrainParams, threshold
         "input": {"name": "image", "height": p.input_h, "width": p.input_w, "channels": 1,
                   "layout": "NCHW", "dtype": "float32"},
         "output": {"name": "prob_dynamic", "classes": ["static", "dynamic"],
-                   "pyramid_levels": levels, "stride": stride},
+                   "pyramid_levels": levels},
         "normalisation": {"mean": p.mean, "std": p.std},
         "threshold": threshold,
         "training": training,

@@ -74,28 +74,13 @@ class DeepLabLite(nn.Module):
         self.decoder = nn.Sequential(_sep(5 * w, 2 * w), _sep(2 * w, 2 * w))
         self.classifier = nn.Conv2d(2 * w, 2, 1)
 
-    def coarse_logits(self, x: torch.Tensor) -> torch.Tensor:
-        """``(N,2,H/4,W/4)`` logits: what the network has, before the upsampling to the input
-        (:data:`OUTPUT_STRIDE`)."""
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        size = x.shape[2:]
         low = self.low(self.stem(x))
         y = self.aspp(self.high(self.mid(low)))
         y = F.interpolate(y, size=low.shape[2:], mode="bilinear", align_corners=False)
         y = self.decoder(torch.cat([y, self.low_proj(low)], dim=1))
-        logits: torch.Tensor = self.classifier(y)
-        return logits
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return F.interpolate(self.coarse_logits(x), size=x.shape[2:], mode="bilinear",
-                             align_corners=False)
-
-
-#: The stride of :meth:`DeepLabLite.coarse_logits` and of the exported graph's output: the
-#: decoder works at a quarter of the input, and the bilinear upsampling of its logits to the
-#: input adds no detail. The graph leaves it to the caller (OpenCV's resize of one channel,
-#: about 0.05 ms against ONNX Runtime's 1.4 ms for the levels' Resize nodes, 17 % of the
-#: inference on the 2-core AMD EPYC; the masks agree within 0.985 IoU and score the same on the
-#: unseen recordings: BENCHMARKS.md, 2026-12-21, ninth sitting).
-OUTPUT_STRIDE = 4
+        return F.interpolate(self.classifier(y), size=size, mode="bilinear", align_corners=False)
 
 
 def pyramid_divisor(levels: int) -> int:
@@ -104,11 +89,8 @@ def pyramid_divisor(levels: int) -> int:
     return 16 * 2 ** (levels - 1)
 
 
-def prob_dynamic(net: DeepLabLite, x: torch.Tensor, levels: int = 1,
-                 stride: int = 1) -> torch.Tensor:
-    """``(N,1,H,W)`` input -> ``(N,1,H/stride,W/stride)`` dynamic probability, the most of
-    ``levels`` scales (``stride`` 1, or :data:`OUTPUT_STRIDE`: the logits as the decoder gives
-    them).
+def prob_dynamic(net: DeepLabLite, x: torch.Tensor, levels: int = 1) -> torch.Tensor:
+    """``(N,1,H,W)`` input -> ``(N,1,H,W)`` dynamic probability, the most of ``levels`` scales.
 
     Level ``k`` runs the network on the input averaged down by ``2**k`` and upsamples its
     probability back. A network learns an object at the sizes its training recording showed it
@@ -119,14 +101,12 @@ def prob_dynamic(net: DeepLabLite, x: torch.Tensor, levels: int = 1,
     logits cost a third of the network's time: ``training_offline.rehead``)."""
     if levels < 1:
         raise ValueError(f"pyramid levels must be at least 1, got {levels}")
-    if stride not in (1, OUTPUT_STRIDE):
-        raise ValueError(f"the output stride is 1 or {OUTPUT_STRIDE}, not {stride}")
-    size = (x.shape[2] // stride, x.shape[3] // stride)
+    size = x.shape[2:]
     best: torch.Tensor | None = None
     for k in range(levels):
         if k:
             x = F.avg_pool2d(x, 2)
-        logits = net(x) if stride == 1 else net.coarse_logits(x)
+        logits = net(x)
         p = torch.sigmoid(logits[:, 1:2] - logits[:, 0:1])
         if k:
             p = F.interpolate(p, size=size, mode="bilinear", align_corners=False)
@@ -136,14 +116,13 @@ def prob_dynamic(net: DeepLabLite, x: torch.Tensor, levels: int = 1,
 
 
 class ProbDynamic(nn.Module):
-    """The exported graph: ``image (1,1,H,W) -> prob_dynamic (1,1,H/stride,W/stride)``, the
-    network over ``levels`` pyramid levels (:func:`prob_dynamic`)."""
+    """The exported graph: ``image (1,1,H,W) -> prob_dynamic (1,1,H,W)``, the network over
+    ``levels`` pyramid levels (:func:`prob_dynamic`)."""
 
-    def __init__(self, net: DeepLabLite, levels: int = 1, stride: int = 1) -> None:
+    def __init__(self, net: DeepLabLite, levels: int = 1) -> None:
         super().__init__()
         self.net = net
         self.levels = levels
-        self.stride = stride
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return prob_dynamic(self.net, x, self.levels, self.stride)
+        return prob_dynamic(self.net, x, self.levels)

@@ -24,7 +24,7 @@ from training_offline.export import (
     onnx_infer,
     session,
 )
-from training_offline.model import OUTPUT_STRIDE, DeepLabLite
+from training_offline.model import DeepLabLite
 from training_offline.pipeline import RecordingResult, TrainerConfig, all_frames
 from training_offline.train import infer
 from training_offline.workdir import write_json
@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 def _parity(net: DeepLabLite, fp32: Path, images: list[np.ndarray], p: Any,
             levels: int) -> float:
     """Largest absolute difference of the dynamic probability, ONNX fp32 vs PyTorch."""
-    a = infer(net, images, p, levels=levels, stride=OUTPUT_STRIDE)
+    a = infer(net, images, p, levels=levels)
     b = onnx_infer(session(fp32), images, p)
     return float(max(np.abs(x - y).max() for x, y in zip(a, b, strict=True)))
 

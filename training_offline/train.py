@@ -98,13 +98,10 @@ def train_net(samples: Sequence[Sample], p: TrainParams, device: str = "cpu",
 
 @torch.no_grad()
 def infer(net: DeepLabLite, images: Sequence[U8], p: TrainParams, batch: int = 8,
-          levels: int = 1, stride: int = 1) -> list[NDArray[np.float32]]:
+          levels: int = 1) -> list[NDArray[np.float32]]:
     """Dynamic probability of each full-size grey image (resized in, upsampled out), the most
-    over ``levels`` pyramid levels (:func:`~training_offline.model.prob_dynamic`); ``stride``
-    as the exported graph's (its output upsampled to the input as the runtime does)."""
+    over ``levels`` pyramid levels (:func:`~training_offline.model.prob_dynamic`)."""
     import cv2
-
-    from edge.mask.model import at_input_size
 
     net.eval()
     out: list[NDArray[np.float32]] = []
@@ -112,9 +109,8 @@ def infer(net: DeepLabLite, images: Sequence[U8], p: TrainParams, batch: int = 8
         chunk = images[k:k + batch]
         small = np.stack([resize_input(im, p.input_w, p.input_h) for im in chunk])
         x = torch.from_numpy(normalise(small, p.mean, p.std))
-        prob = prob_dynamic(net, x, levels, stride)[:, 0].numpy()
+        prob = prob_dynamic(net, x, levels)[:, 0].numpy()
         for im, pr in zip(chunk, prob, strict=True):
-            pr = at_input_size(pr, p.input_h, p.input_w)
             out.append(np.asarray(cv2.resize(pr, (im.shape[1], im.shape[0]),
                                               interpolation=cv2.INTER_LINEAR), np.float32))
     return out

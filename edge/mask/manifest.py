@@ -44,9 +44,7 @@ class ModelManifest:
 
     ``files`` maps ``"fp32"`` (always present) and ``"int8"`` (optional) to the network files.
     ``height`` x ``width`` is the network's input size; ``x = (pixel / 255 - mean) / std``;
-    a pixel is dynamic where the upsampled ``prob_dynamic > threshold``. ``stride``: the output's
-    pixel spacing in input pixels (``output.stride``; 1 when absent: the output is ``height x
-    width``; the trainer's networks give theirs at 4, ``(height / 4) x (width / 4)``).
+    a pixel is dynamic where the upsampled ``prob_dynamic > threshold``.
     """
 
     path: Path
@@ -60,7 +58,6 @@ class ModelManifest:
     std: float
     threshold: float
     raw: dict[str, Any]
-    stride: int = 1
 
 
 def manifest_path_for(onnx: Path) -> Path:
@@ -156,10 +153,6 @@ def load_manifest(path: str | Path, *, check_sha: bool = True) -> ModelManifest:
                                    f"{want!r} (one grey channel, NCHW, float32)")
     out = _get(obj, "output", dict, path)
     out_name = _get(out, "name", str, path, "output.")
-    stride = _get(out, "stride", int, path, "output.") if "stride" in out else 1
-    if stride < 1 or h % stride or w % stride:
-        raise ModelError(path, f"manifest output.stride {stride} does not divide the input size "
-                               f"{w}x{h}")
     norm = _get(obj, "normalisation", dict, path)
     mean = float(_get(norm, "mean", (int, float), path, "normalisation."))
     std = float(_get(norm, "std", (int, float), path, "normalisation."))
@@ -170,5 +163,5 @@ def load_manifest(path: str | Path, *, check_sha: bool = True) -> ModelManifest:
         raise ModelError(path, f"manifest threshold {threshold} is not in (0, 1)")
     return ModelManifest(
         path=path, model_id=model_id, files=files, input_name=name, output_name=out_name,
-        height=h, width=w, mean=mean, std=std, threshold=threshold, raw=obj, stride=stride,
+        height=h, width=w, mean=mean, std=std, threshold=threshold, raw=obj,
     )

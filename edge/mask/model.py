@@ -56,17 +56,6 @@ PROBE_RUNS = 12
 INT8_MIN_SPEEDUP = 1.5
 
 
-def at_input_size(prob: F32, height: int, width: int) -> F32:
-    """A network's probability ``(h, w)`` at its input size ``(height, width)``: itself, or
-    upsampled bilinearly (half-pixel centres, as the graph's own resizes) from an output of
-    stride > 1. The trainer measures its networks through this too
-    (``training_offline.export.onnx_infer``)."""
-    if prob.shape == (height, width):
-        return prob
-    return np.asarray(cv2.resize(prob, (width, height), interpolation=cv2.INTER_LINEAR),
-                      np.float32)
-
-
 def choose_precision(probe_ms: dict[str, float]) -> str:
     """The precision the start-up probe keeps: int8 if it was timed at least
     :data:`INT8_MIN_SPEEDUP` times faster than fp32, else fp32 (the only one timed, if one)."""
@@ -195,11 +184,9 @@ class OnnxMask:
         self._normalise(img)
         for p, sess in self._sessions.items():
             prob = self._run(sess)
-            oh, ow = m.height // m.stride, m.width // m.stride
-            if prob.shape != (1, 1, oh, ow) or prob.dtype != np.float32:
+            if prob.shape != (1, 1, m.height, m.width) or prob.dtype != np.float32:
                 raise ModelError(m.files[p].path, f"output {m.output_name!r} is {prob.dtype} "
-                                 f"{list(prob.shape)}, not float32 [1, 1, {oh}, {ow}] (input "
-                                 f"{m.width}x{m.height}, output stride {m.stride})")
+                                 f"{list(prob.shape)}, not float32 [1, 1, {m.height}, {m.width}]")
             self._run(sess)
         # Interleaved, so that load from other processes hits both precisions alike.
         times: dict[str, list[float]] = {p: [] for p in self._sessions}
@@ -225,19 +212,15 @@ class OnnxMask:
 
     # -- per frame ------------------------------------------------------------------------------
     def probability(self, left: GrayImage) -> F32:
-        """``prob_dynamic`` of ``left`` at the network's input size, float32 ``(H, W)``;
-        ``left`` shrunk by area averaging on the way in (:mod:`edge.mask.area`), the output
-        upsampled to the input size where the graph gives it coarser (:func:`at_input_size`)."""
-        m = self.manifest
+        """``prob_dynamic`` of ``left`` at the network's size, float32 ``(H, W)``; ``left``
+        shrunk by area averaging on the way in (:mod:`edge.mask.area`)."""
         t0 = time.perf_counter()
         area.shrink_normalised(left, self._input[0, 0], float(self._scale), float(self._offset))
         t1 = time.perf_counter()
         prob = self._run(self._session)[0, 0]
         t2 = time.perf_counter()
-        prob = at_input_size(prob, m.height, m.width)
         self.times.sum_ms["resize"] += (t1 - t0) * 1e3
         self.times.sum_ms["infer"] += (t2 - t1) * 1e3
-        self.times.sum_ms["upsample"] += (time.perf_counter() - t2) * 1e3
         return prob
 
     def mask_for(self, frame: StereoFrame) -> BoolMask:

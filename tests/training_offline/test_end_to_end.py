@@ -64,7 +64,6 @@ def test_model_files_and_manifest(trained: tuple[Path, Path, Path, float]) -> No
     assert man["files"]["int8"]["sha256"] == file_sha256(int8)
     assert man["metrics"]["onnx_vs_torch_max_abs_diff"] < 1e-3  # over the 3-level pyramid
     assert man["output"]["pyramid_levels"] == 3
-    assert man["output"]["stride"] == 4  # the runtime upsamples the decoder's output
     assert man["latency_ms"]["fp32"] > 0 and man["latency_ms"]["int8"] > 0
     assert man["training"]["recordings"][0]["frames_sha256"] == file_sha256(rec / "frames.bin")
     assert man["training"]["recordings"][0]["masked_frames"] == 120

@@ -20,7 +20,6 @@ from training_offline.export import (
     onnx_infer,
     session,
 )
-from training_offline.model import OUTPUT_STRIDE
 from training_offline.train import TrainParams, infer, train_net
 from training_offline.workdir import file_sha256
 
@@ -122,15 +121,10 @@ def test_onnx_matches_pytorch_and_int8_matches_fp32(trained: tuple[object, Path,
     net, fp32, int8 = trained
     test = _disc_frames(6, 123)
     images = [s.image for s in test]
-    torch_p = infer(net, images, P, stride=OUTPUT_STRIDE)  # type: ignore[arg-type]
+    torch_p = infer(net, images, P)  # type: ignore[arg-type]
     f32 = onnx_infer(session(fp32), images, P)
     i8 = onnx_infer(session(int8), images, P)
     assert max(float(np.abs(a - b).max()) for a, b in zip(torch_p, f32, strict=True)) < 1e-4
-    # the graph's output is the decoder's, a quarter of the input; upsampled by the caller, its
-    # masks are those of the network upsampled inside (the full-size logits)
-    full = infer(net, images, P)  # type: ignore[arg-type]
-    agree = [_iou(a > 0.5, b > 0.5) for a, b in zip(full, f32, strict=True)]
-    assert min(agree) > 0.95, agree
     iou_f = np.mean([_iou(p > 0.5, s.mask) for p, s in zip(f32, test, strict=True)])
     iou_q = np.mean([_iou(p > 0.5, s.mask) for p, s in zip(i8, test, strict=True)])
     assert abs(iou_f - iou_q) < 0.03, (iou_f, iou_q)
@@ -138,7 +132,6 @@ def test_onnx_matches_pytorch_and_int8_matches_fp32(trained: tuple[object, Path,
     assert [i.name for i in sess.get_inputs()] == ["image"]
     assert list(sess.get_inputs()[0].shape) == [1, 1, P.input_h, P.input_w]
     assert [o.name for o in sess.get_outputs()] == ["prob_dynamic"]
-    assert list(sess.get_outputs()[0].shape) == [1, 1, P.input_h // 4, P.input_w // 4]
     assert latency_ms(fp32, P, runs=3) > 0
     assert int8.stat().st_size < fp32.stat().st_size
 
@@ -244,8 +237,7 @@ def test_the_pyramid_finds_an_object_closer_than_in_training(stripes_net: object
     # the exported graph computes the same pyramid
     fp32 = tmp_path / "pyr.onnx"
     export_fp32(stripes_net, P, fp32, levels=2)  # type: ignore[arg-type]
-    torch_p = infer(stripes_net, images, P, levels=2,  # type: ignore[arg-type]
-                    stride=OUTPUT_STRIDE)
+    torch_p = infer(stripes_net, images, P, levels=2)  # type: ignore[arg-type]
     onnx_p = onnx_infer(session(fp32), images, P)
     assert max(float(np.abs(a - b).max()) for a, b in zip(torch_p, onnx_p, strict=True)) < 1e-4
 

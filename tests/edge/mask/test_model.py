@@ -55,34 +55,6 @@ def test_mask_is_upsampled_to_the_frame_and_thresholded(model_dir: Path) -> None
     assert mask.times.frames == 1 and set(times) == {"resize", "infer", "upsample"}
 
 
-def test_an_output_at_stride_4_is_upsampled_to_the_input_then_to_the_frame(
-        tmp_path: Path) -> None:
-    mask = OnnxMask(load_manifest(write_tiny_model(tmp_path, int8=False, stride=4)), "fp32")
-    for v in (0, 120, 140, 255):  # flat images: the same probability at any stride
-        prob = mask.probability(np.full((H, W), v, np.uint8))
-        x = (v / 255 - 0.5) / 0.25
-        assert prob.shape == (24, 32) and prob.dtype == np.float32
-        np.testing.assert_allclose(prob, 1 / (1 + np.exp(-2 * 10 * x)), atol=1e-5)
-    m = mask.mask_for(_frame(_halves(40, 210)))
-    assert m.shape == (H, W)
-    # the edge falls between two 4x4 output blocks: within one block (16 frame px) of it
-    assert m[:, : W // 2 - 16].all() and not m[:, W // 2 + 16 :].any()
-    assert 0.45 < m.mean() < 0.55
-
-
-def test_an_output_stride_that_the_graph_or_the_input_does_not_have_is_refused(
-        tmp_path: Path) -> None:
-    src = tmp_path / "s4"
-    write_tiny_model(src, int8=False, stride=4)
-    (tmp_path / "a").mkdir()
-    (tmp_path / "b").mkdir()
-    with pytest.raises(ModelError, match=r"is float32 \[1, 1, 6, 8\], not float32 "
-                                         r"\[1, 1, 24, 32\].*stride 1"):
-        OnnxMask(load_manifest(_edit(src, tmp_path / "a", {"output.stride": None})))
-    with pytest.raises(ModelError, match="output.stride 5 does not divide the input size 32x24"):
-        OnnxMask(load_manifest(_edit(src, tmp_path / "b", {"output.stride": 5})))
-
-
 def test_normalisation_and_threshold_come_from_the_manifest(tmp_path: Path) -> None:
     # pixel 100 = 0.39: static with mean 0.5, dynamic with mean 0.3
     path = write_tiny_model(tmp_path, int8=False, mean=0.3)

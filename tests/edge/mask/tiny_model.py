@@ -4,9 +4,7 @@ The graph follows docs/mask_model.md: input ``image`` float32 ``(1, 1, H, W)``, 
 convolution to two logits ``(-g x, +g x)``, a softmax over the two classes, and the dynamic
 class sliced out as ``prob_dynamic`` ``(1, 1, H, W)``. So ``prob = sigmoid(2 g x)`` with
 ``x = (pixel / 255 - mean) / std``: a pixel is dynamic exactly where ``pixel / 255 > mean``
-(threshold 0.5). With ``stride`` s > 1 the probability is averaged over s x s blocks, an
-output ``(1, 1, H/s, W/s)`` as the trainer's graphs give theirs (``output.stride``). The int8 file
-is the same graph statically quantised (QDQ) by ONNX Runtime.
+(threshold 0.5). The int8 file is the same graph statically quantised (QDQ) by ONNX Runtime.
 """
 
 from __future__ import annotations
@@ -20,9 +18,8 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 
-def tiny_graph(h: int, w: int, gain: float = 10.0, input_name: str = "image",
-               stride: int = 1) -> onnx.ModelProto:
-    """The known-answer network at input size ``h x w``, its output at ``stride``."""
+def tiny_graph(h: int, w: int, gain: float = 10.0, input_name: str = "image") -> onnx.ModelProto:
+    """The known-answer network at input size ``h x w``."""
     weight = numpy_helper.from_array(np.array([-gain, gain], np.float32).reshape(2, 1, 1, 1), "w")
     bias = numpy_helper.from_array(np.zeros(2, np.float32), "b")
     starts = numpy_helper.from_array(np.array([1], np.int64), "starts")
@@ -31,17 +28,12 @@ def tiny_graph(h: int, w: int, gain: float = 10.0, input_name: str = "image",
     nodes = [
         helper.make_node("Conv", [input_name, "w", "b"], ["logits"], kernel_shape=[1, 1]),
         helper.make_node("Softmax", ["logits"], ["probs"], axis=1),
-        helper.make_node("Slice", ["probs", "starts", "ends", "axes"],
-                         ["prob_dynamic" if stride == 1 else "prob_full"]),
+        helper.make_node("Slice", ["probs", "starts", "ends", "axes"], ["prob_dynamic"]),
     ]
-    if stride > 1:
-        nodes.append(helper.make_node("AveragePool", ["prob_full"], ["prob_dynamic"],
-                                      kernel_shape=[stride, stride], strides=[stride, stride]))
     graph = helper.make_graph(
         nodes, "tiny_mask",
         [helper.make_tensor_value_info(input_name, TensorProto.FLOAT, [1, 1, h, w])],
-        [helper.make_tensor_value_info("prob_dynamic", TensorProto.FLOAT,
-                                       [1, 1, h // stride, w // stride])],
+        [helper.make_tensor_value_info("prob_dynamic", TensorProto.FLOAT, [1, 1, h, w])],
         initializer=[weight, bias, starts, ends, axes],
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
@@ -78,12 +70,12 @@ def _entry(path: Path) -> dict[str, object]:
 
 def write_tiny_model(folder: Path, name: str = "tiny", h: int = 24, w: int = 32, *,
                      int8: bool = True, mean: float = 0.5, std: float = 0.25,
-                     threshold: float = 0.5, stride: int = 1) -> Path:
+                     threshold: float = 0.5) -> Path:
     """Write ``NAME.onnx`` (+ ``NAME.int8.onnx``) and ``NAME.json`` into ``folder``; returns the
     manifest's path."""
     folder.mkdir(parents=True, exist_ok=True)
     fp32 = folder / f"{name}.onnx"
-    onnx.save(tiny_graph(h, w, stride=stride), str(fp32))
+    onnx.save(tiny_graph(h, w), str(fp32))
     files = {"fp32": _entry(fp32)}
     if int8:
         q = folder / f"{name}.int8.onnx"
@@ -97,8 +89,7 @@ def write_tiny_model(folder: Path, name: str = "tiny", h: int = 24, w: int = 32,
         "files": files,
         "input": {"name": "image", "height": h, "width": w, "channels": 1, "layout": "NCHW",
                   "dtype": "float32"},
-        "output": {"name": "prob_dynamic", "classes": ["static", "dynamic"],
-                   **({"stride": stride} if stride > 1 else {})},
+        "output": {"name": "prob_dynamic", "classes": ["static", "dynamic"]},
         "normalisation": {"mean": mean, "std": std},
         "threshold": threshold,
         "training": {"recordings": [], "command": "tests", "architecture": "1x1 conv",
