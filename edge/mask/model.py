@@ -135,8 +135,8 @@ class OnnxMask:
         self._sessions = {p: self._open(p, threads) for p in wanted}
         h, w = manifest.height, manifest.width
         self._input = np.zeros((1, 1, h, w), dtype=np.float32)
-        self._scale = np.float32(1.0 / (255.0 * manifest.std))
-        self._offset = np.float32(manifest.mean / manifest.std)
+        self._scale = 1.0 / (255.0 * manifest.std)  # x = pixel * scale - offset
+        self._offset = manifest.mean / manifest.std
         area.warm_up()
         self.probe_ms = self._probe()
         self.precision = choose_precision(self.probe_ms)
@@ -181,7 +181,7 @@ class OnnxMask:
         m = self.manifest
         rng = np.random.default_rng(0)
         img = rng.integers(0, 256, (m.height, m.width), dtype=np.uint8)
-        self._normalise(img)
+        self._shrink(img)
         for p, sess in self._sessions.items():
             prob = self._run(sess)
             if prob.shape != (1, 1, m.height, m.width) or prob.dtype != np.float32:
@@ -205,17 +205,16 @@ class OnnxMask:
             raise ModelError(m.path, f"inference failed: {_first_line(e)}") from e
         return np.asarray(prob)
 
-    def _normalise(self, small: GrayImage) -> None:
-        x = self._input[0, 0]
-        np.multiply(small, self._scale, out=x, casting="unsafe")
-        x -= self._offset
+    def _shrink(self, left: GrayImage) -> None:
+        """``left`` into the network's input: shrunk (:mod:`edge.mask.area`), normalised."""
+        area.shrink_normalised(left, self._input[0, 0], self._scale, self._offset)
 
     # -- per frame ------------------------------------------------------------------------------
     def probability(self, left: GrayImage) -> F32:
         """``prob_dynamic`` of ``left`` at the network's size, float32 ``(H, W)``; ``left``
         shrunk by area averaging on the way in (:mod:`edge.mask.area`)."""
         t0 = time.perf_counter()
-        area.shrink_normalised(left, self._input[0, 0], float(self._scale), float(self._offset))
+        self._shrink(left)
         t1 = time.perf_counter()
         prob = self._run(self._session)[0, 0]
         t2 = time.perf_counter()
