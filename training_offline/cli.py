@@ -68,6 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="paste procedural static shapes into this share of the training crops "
                         "(0..1; default 0): fewer false positives on static things the "
                         "recordings never showed, less recall on unseen views of the objects")
+    p.add_argument("--enlarge", type=float, default=0.5, metavar="P",
+                   help="paste the recording's own object, magnified, into this share of the "
+                        "final network's training crops (0..1; default 0.5; 0: off): objects "
+                        "met closer than the recordings showed them are found")
     p.add_argument("--no-int8", action="store_true", help="skip the int8 model")
     p.add_argument("--evaluate", type=Path, nargs="*", default=[], metavar="REC",
                    help="recordings with ground-truth masks the network never saw, measured "
@@ -153,6 +157,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.distractors <= 1.0:
         raise InputError(None, f"--distractors must be a share from 0 to 1, got "
                                f"{args.distractors}")
+    if not 0.0 <= args.enlarge <= 1.0:
+        raise InputError(None, f"--enlarge must be a share from 0 to 1, got {args.enlarge}")
     if args.seed < 0:
         raise InputError(None, f"--seed must be a whole number >= 0, got {args.seed}")
     if not args.final_dynamic_weight > 0:
@@ -161,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainerConfig(runs=args.runs, jobs=args.jobs, procedure=args.procedure,
                         device=args.device, int8=not args.no_int8, seed=args.seed,
                         pyramid_levels=args.pyramid_levels, distractors=args.distractors,
+                        enlarge=args.enlarge,
                         final_dynamic_weight=args.final_dynamic_weight)
     check_pyramid(cfg.pyramid_levels, cfg.input_w, cfg.input_h)
     if args.steps is not None:

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from training_offline.distractors import DistractorParams, paste
+from training_offline.enlarge import EnlargeParams, paste_object
 
 U8 = NDArray[np.uint8]
 BoolMap = NDArray[np.bool_]
@@ -36,12 +37,17 @@ class AugmentParams:
     #: procedural static things pasted into the crops (:mod:`training_offline.distractors`);
     #: None: none
     distractors: DistractorParams | None = None
+    #: the sample's own object pasted in, magnified (:mod:`training_offline.enlarge`); None: never
+    enlarge: EnlargeParams | None = None
 
 
 @dataclass(frozen=True)
 class Sample:
     image: U8
     mask: BoolMap
+    #: the object's outline to paste enlarged (:mod:`training_offline.enlarge`), where it is
+    #: tighter than ``mask``; None: ``mask``
+    cutout: BoolMap | None = None
 
 
 def resize_input(image: U8, width: int, height: int) -> U8:
@@ -98,6 +104,9 @@ def augment(s: Sample, out_w: int, out_h: int, rng: np.random.Generator,
                           borderMode=cv2.BORDER_REFLECT)
     img = np.clip(np.round(both[..., 0]), 0, 255).astype(np.uint8)
     mask = (both[..., 1] > 0.5).astype(np.uint8)
+    cut = s.mask if s.cutout is None else s.cutout
+    if p.enlarge is not None and cut.any() and rng.random() < p.enlarge.p:
+        img, mask = paste_object(img, mask, (s.image, cut), rng, p.enlarge)
     if p.distractors is not None and rng.random() < p.distractors.p:
         img, mask = paste(np.asarray(img, np.uint8), np.asarray(mask, np.uint8), rng,
                           p.distractors, (s.image, s.mask))

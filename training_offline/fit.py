@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from training_offline import masks_io
 from training_offline.dataset import AugmentParams, Sample
 from training_offline.distractors import DistractorParams
+from training_offline.enlarge import EnlargeParams
 from training_offline.model import DeepLabLite
 from training_offline.pipeline import (
     BoolMap,
@@ -49,9 +50,12 @@ def final_params(cfg: TrainerConfig, steps: int | None = None) -> TrainParams:
                                dynamic_weight=cfg.final_dynamic_weight)
 
 
-def augment_params(cfg: TrainerConfig) -> AugmentParams:
-    return AugmentParams(distractors=DistractorParams(p=cfg.distractors)
-                         if cfg.distractors > 0 else None)
+def augment_params(cfg: TrainerConfig, final: bool = False) -> AugmentParams:
+    """The crops' augmentation. Only the ``final`` net's get the enlarged object: the per-object
+    nets label the training recordings, whose objects they see at their recorded size."""
+    return AugmentParams(
+        distractors=DistractorParams(p=cfg.distractors) if cfg.distractors > 0 else None,
+        enlarge=EnlargeParams(p=cfg.enlarge) if final and cfg.enlarge > 0 else None)
 
 
 def _save_net(net: DeepLabLite, path: Path) -> None:
@@ -73,9 +77,10 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
               "steps_per_object": cfg.steps_per_object, "steps_final": cfg.steps_final,
               "final_dynamic_weight": cfg.final_dynamic_weight,
               "net": [cfg.input_w, cfg.input_h, cfg.width, cfg.seed],
-              "distractors": cfg.distractors,
+              "distractors": cfg.distractors, "enlarge": cfg.enlarge,
               "code": code_key("training_offline.train", "training_offline.model",
                                "training_offline.dataset", "training_offline.distractors",
+                               "training_offline.enlarge",
                                "training_offline.fit")}
     step = StepDir(work / "train", cfg.procedure, stable_key("train", params), params)
     final_path = step.path / "final.pt"
@@ -110,7 +115,7 @@ def fit(results: list[RecordingResult], mask_keys: list[str], cfg: TrainerConfig
     for r, lab in zip(results, labels, strict=True):
         samples.extend(samples_of(r, lab))
     p = final_params(cfg)
-    net = train_net(samples, p, cfg.device, aug=aug,
+    net = train_net(samples, p, cfg.device, aug=augment_params(cfg, final=True),
                     on_step=lambda s, _l: progress("train final", "", s + 1, p.steps))
     _save_net(net, final_path)
     info.update({"seconds": round(time.perf_counter() - t0, 1), "samples": len(samples),

@@ -112,6 +112,10 @@ class TrainerConfig:
     #: distractors; 0: none). Fewer false positives on unfamiliar static things, at a cost in
     #: recall on unseen views of the objects (BENCHMARKS.md): off by default
     distractors: float = 0.0
+    #: share of the final net's training crops given the recording's own object pasted in,
+    #: magnified (training_offline.enlarge; 0: none): an object met closer than it was recorded
+    #: is found, and far steadier across seeds (BENCHMARKS.md, 2026-12-22)
+    enlarge: float = 0.5
     seed: int = 0
 
     def as_dict(self) -> dict[str, Any]:

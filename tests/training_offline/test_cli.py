@@ -105,12 +105,13 @@ def test_bad_pyramid_levels(tmp_path: Path, capsys: pytest.CaptureFixture[str], 
     _one_error_line(capsys, "--pyramid-levels", needle)
 
 
+@pytest.mark.parametrize("option", ["--distractors", "--enlarge"])
 @pytest.mark.parametrize("share", ["-0.1", "1.5"])
-def test_bad_distractor_share(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                              share: str) -> None:
-    assert main([str(REC), "--out", str(tmp_path / "m.onnx"), "--distractors", share,
+def test_bad_augmentation_share(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                option: str, share: str) -> None:
+    assert main([str(REC), "--out", str(tmp_path / "m.onnx"), option, share,
                  "--work", str(tmp_path / "w")]) == 2
-    _one_error_line(capsys, "--distractors", "from 0 to 1")
+    _one_error_line(capsys, option, "from 0 to 1")
 
 
 def test_a_negative_seed_is_one_clear_error(tmp_path: Path,
