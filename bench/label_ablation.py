@@ -2,7 +2,7 @@
 
     python -m bench.label_ablation WORK --labels superimposed|propagated|ground-truth \
         [--train easy_dragon easy_dromedary easy_car] [--evaluate hard_car ...] [--steps 700] \
-        [--seed S] [--final-dynamic-weight W]
+        [--seed S] [--final-dynamic-weight W] [--enlarge P]
 
 ``WORK`` is an ``edge-train --work`` folder of the training recordings. The final network is
 trained as :mod:`training_offline.fit` trains it (same parameters and augmentation), on
@@ -83,10 +83,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--final-dynamic-weight", type=float,
                     default=TrainerConfig().final_dynamic_weight)
+    ap.add_argument("--enlarge", type=float, default=TrainerConfig().enlarge,
+                    help="share of the crops with the object pasted in close up (0: off)")
     a = ap.parse_args(argv)
     from training_offline.train import train_net
 
-    cfg = TrainerConfig(seed=a.seed, final_dynamic_weight=a.final_dynamic_weight)
+    cfg = TrainerConfig(seed=a.seed, final_dynamic_weight=a.final_dynamic_weight,
+                        enlarge=a.enlarge)
     samples: list[Sample] = []
     label_iou: dict[str, float] = {}
     for name in a.train:
@@ -96,14 +99,14 @@ def main(argv: list[str] | None = None) -> int:
             [iou(m, g) for i, m in lab.items() if (g := gt[i]) is not None])), 3)
         samples.extend(Sample(images[i], m) for i, m in sorted(lab.items()))
     p = final_params(cfg, a.steps)
-    net = train_net(samples, p, cfg.device, aug=augment_params(cfg))
+    net = train_net(samples, p, cfg.device, aug=augment_params(cfg, final=True))
     with tempfile.TemporaryDirectory() as td:
         onnx = Path(td) / "final.onnx"
         export_fp32(net, p, onnx, levels=cfg.pyramid_levels)
         res = measure(onnx, [a.recordings / n for n in a.evaluate], cfg)
     moving = [v["iou"] for v in res.values() if "iou" in v]
     print(json.dumps({"labels": a.labels, "seed": a.seed, "steps": a.steps,
-                      "final_dynamic_weight": a.final_dynamic_weight,
+                      "final_dynamic_weight": a.final_dynamic_weight, "enlarge": a.enlarge,
                       "label_iou": label_iou, "network": res,
                       "mean_iou_moving": round(float(np.mean(moving)), 3) if moving else None}))
     return 0
