@@ -45,9 +45,6 @@ class AugmentParams:
 class Sample:
     image: U8
     mask: BoolMap
-    #: the object's outline to paste enlarged (:mod:`training_offline.enlarge`), where it is
-    #: tighter than ``mask``; None: ``mask``
-    cutout: BoolMap | None = None
 
 
 def resize_input(image: U8, width: int, height: int) -> U8:
@@ -104,9 +101,8 @@ def augment(s: Sample, out_w: int, out_h: int, rng: np.random.Generator,
                           borderMode=cv2.BORDER_REFLECT)
     img = np.clip(np.round(both[..., 0]), 0, 255).astype(np.uint8)
     mask = (both[..., 1] > 0.5).astype(np.uint8)
-    cut = s.mask if s.cutout is None else s.cutout
-    if p.enlarge is not None and cut.any() and rng.random() < p.enlarge.p:
-        img, mask = paste_object(img, mask, (s.image, cut), rng, p.enlarge)
+    if p.enlarge is not None and s.mask.any() and rng.random() < p.enlarge.p:
+        img, mask = paste_object(img, mask, (s.image, s.mask), rng, p.enlarge)
     if p.distractors is not None and rng.random() < p.distractors.p:
         img, mask = paste(np.asarray(img, np.uint8), np.asarray(mask, np.uint8), rng,
                           p.distractors, (s.image, s.mask))

@@ -32,9 +32,6 @@ class EnlargeParams:
     size: tuple[float, float] = (0.4, 2.0)
     #: an object smaller than this many pixels in its label is not pasted (too few to magnify)
     min_pixels: int = 30
-    #: the label eroded by this many pixels (at the recording's scale) before it is magnified:
-    #: a label's rim of room grows with the object
-    erode: int = 0
 
 
 def largest_part(mask: BoolMap) -> tuple[int, int, int, int] | None:
@@ -53,9 +50,6 @@ def paste_object(image: U8, mask: NDArray[np.uint8], donor: tuple[U8, BoolMap],
     label) pasted in at a random place, size (:attr:`EnlargeParams.size`) and side; ``mask`` set
     under it. Unchanged when the donor's label has no part of :attr:`EnlargeParams.min_pixels`."""
     dimg, dmask = donor
-    if p.erode > 0:
-        k = np.ones((2 * p.erode + 1, 2 * p.erode + 1), np.uint8)
-        dmask = cv2.erode(dmask.astype(np.uint8), k).astype(bool)
     box = largest_part(dmask)
     if box is None:
         return image, mask
