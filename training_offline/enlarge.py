@@ -48,7 +48,9 @@ def paste_object(image: U8, mask: NDArray[np.uint8], donor: tuple[U8, BoolMap],
                  rng: np.random.Generator, p: EnlargeParams) -> tuple[U8, NDArray[np.uint8]]:
     """``image`` (a crop) with the largest labelled object of ``donor`` (a full frame and its
     label) pasted in at a random place, size (:attr:`EnlargeParams.size`) and side; ``mask`` set
-    under it. Unchanged when the donor's label has no part of :attr:`EnlargeParams.min_pixels`."""
+    under it. What is cut out is every labelled pixel inside that part's bounding box (a smaller
+    part overlapping the box comes along). Unchanged when those are fewer than
+    :attr:`EnlargeParams.min_pixels`."""
     dimg, dmask = donor
     box = largest_part(dmask)
     if box is None:

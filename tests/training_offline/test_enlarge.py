@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from training_offline.dataset import AugmentParams, Sample, augment
@@ -70,8 +72,8 @@ def test_augment_shows_the_far_object_close_up() -> None:
                           zoom_fraction=0.0, zoom_out_fraction=0.0)
     rng = np.random.default_rng(1)
     without = [augment(s, 160, 96, rng, plain)[1].mean() for _ in range(60)]
-    with_ = [augment(s, 160, 96, rng, AugmentParams(
-        **{**plain.__dict__, "enlarge": EnlargeParams(p=1.0)}))[1].mean() for _ in range(60)]
+    pasting = dataclasses.replace(plain, enlarge=EnlargeParams(p=1.0))
+    with_ = [augment(s, 160, 96, rng, pasting)[1].mean() for _ in range(60)]
     # unzoomed crops hardly ever hold the far object; with the paste every crop holds it large
     assert np.mean(without) < 0.01
     assert np.mean(with_) > 0.1
