@@ -2,7 +2,7 @@
 
     python -m bench.label_ablation WORK --labels superimposed|propagated|ground-truth \
         [--train easy_dragon easy_dromedary easy_car] [--evaluate hard_car ...] [--steps 700] \
-        [--seed S] [--final-dynamic-weight W] [--enlarge P]
+        [--seed S] [--final-dynamic-weight W] [--enlarge P] [--distractors P]
 
 ``WORK`` is an ``edge-train --work`` folder of the training recordings. The final network is
 trained as :mod:`training_offline.fit` trains it (same parameters and augmentation), on
@@ -85,11 +85,13 @@ def main(argv: list[str] | None = None) -> int:
                     default=TrainerConfig().final_dynamic_weight)
     ap.add_argument("--enlarge", type=float, default=TrainerConfig().enlarge,
                     help="share of the crops with the object pasted in close up (0: off)")
+    ap.add_argument("--distractors", type=float, default=TrainerConfig().distractors,
+                    help="share of the crops with static distractors pasted in (0: off)")
     a = ap.parse_args(argv)
     from training_offline.train import train_net
 
     cfg = TrainerConfig(seed=a.seed, final_dynamic_weight=a.final_dynamic_weight,
-                        enlarge=a.enlarge)
+                        enlarge=a.enlarge, distractors=a.distractors)
     samples: list[Sample] = []
     label_iou: dict[str, float] = {}
     for name in a.train:
@@ -107,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     moving = [v["iou"] for v in res.values() if "iou" in v]
     print(json.dumps({"labels": a.labels, "seed": a.seed, "steps": a.steps,
                       "final_dynamic_weight": a.final_dynamic_weight, "enlarge": a.enlarge,
+                      "distractors": a.distractors,
                       "label_iou": label_iou, "network": res,
                       "mean_iou_moving": round(float(np.mean(moving)), 3) if moving else None}))
     return 0

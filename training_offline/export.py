@@ -88,9 +88,29 @@ def image_pooling_nodes(graph: Any) -> list[str]:
     return found
 
 
+def logit_head_nodes(graph: Any) -> list[str]:
+    """The nodes between the last convolutions and the graph's outputs, those convolutions
+    included: walking back from each output through the node producing each input, stopping at
+    (and keeping) a Conv. Here: each pyramid level's 1x1 classifier, the upsampling of its two
+    logits, their difference, the sigmoid and the pyramid's maximum."""
+    producer = {o: n for n in graph.node for o in n.output}
+    found: list[str] = []
+    todo = [producer[o.name] for o in graph.output if o.name in producer]
+    while todo:
+        node = todo.pop()
+        if node.name in found:
+            continue
+        found.append(node.name)
+        if node.op_type == "Conv":
+            continue
+        todo.extend(producer[i] for i in node.input if i in producer)
+    return found
+
+
 def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None:
     """Statically quantise ``fp32`` into ``out`` (QDQ, U8S8, per-channel, ``reduce_range``),
-    the image-pooling branches (:func:`image_pooling_nodes`) left in float.
+    the image-pooling branches (:func:`image_pooling_nodes`) and the logit head
+    (:func:`logit_head_nodes`) left in float.
 
     uint8 activations, not the quantiser's default int8: ONNX Runtime's x86 convolutions take
     uint8 activations with int8 weights, and with int8 activations about a third of this
@@ -104,7 +124,13 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
     lowest signal-to-quantisation-noise ratio (12.5 dB, the others 20-45 dB) on zoomed training
     frames, and left in float it brought int8 from up to 0.020 to within 0.006 IoU of fp32 on
     the unseen recordings, at no measurable cost (a 1x1 convolution on a 1x1 map; BENCHMARKS.md,
-    2026-12-21, sixth sitting)."""
+    2026-12-21, sixth sitting).
+
+    The logit head stays in float too: the mask is where the two logits' difference crosses 0,
+    and their 8-bit steps, taken over the whole range MinMax calibration saw, moved that edge.
+    On a rebuild (2026-12-25) quantising it cost 0.13 IoU on one unseen recording (hard_dromedary
+    0.574 against fp32 0.700); in float every unseen recording was within 0.007 of fp32. It is a
+    1x1 convolution to two channels and the upsampling after it: no measurable time."""
     import onnx
     from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -112,7 +138,8 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
     with tempfile.TemporaryDirectory() as td:
         pre = Path(td) / "pre.onnx"
         quant_pre_process(str(fp32), str(pre), skip_symbolic_shape=True)
-        keep_float = image_pooling_nodes(onnx.load(str(pre)).graph)
+        graph = onnx.load(str(pre)).graph
+        keep_float = image_pooling_nodes(graph) + logit_head_nodes(graph)
         tmp = out.with_name(out.name + ".part")
         with _quiet_root_logger():  # the quantiser logs each shared bias it copies, at INFO
             quantize_static(str(pre), str(tmp), _Calibration(calib),

@@ -136,13 +136,14 @@ def test_onnx_matches_pytorch_and_int8_matches_fp32(trained: tuple[object, Path,
     assert int8.stat().st_size < fp32.stat().st_size
 
 
-def test_every_convolution_of_the_int8_network_runs_in_int8_but_the_image_pooling(
+def test_every_convolution_of_the_int8_network_runs_in_int8_but_the_pooling_and_the_head(
         trained: tuple[object, Path, Path], tmp_path: Path) -> None:
     """What ONNX Runtime makes of the int8 file: every convolution in int8 (with int8
     activations, the depthwise ones stayed in float, each between a dequantise and a quantise,
     and the int8 network ran slower than fp32 on an AVX2 CPU), except the 1x1 convolution of
-    each image-pooling branch, which export_int8 keeps in float (its pooled vector shifts every
-    pixel's logit)."""
+    each image-pooling branch (its pooled vector shifts every pixel's logit) and the 1x1
+    classifier (its two logits' difference is the mask's edge), which export_int8 keeps in
+    float."""
     import collections
 
     import onnx
@@ -161,8 +162,9 @@ def test_every_convolution_of_the_int8_network_runs_in_int8_but_the_image_poolin
     n_conv, n_pool = counts["fp32"]["Conv"], counts["fp32"]["GlobalAveragePool"]
     assert n_conv > 20  # the network's own convolutions, depthwise ones among them
     assert n_pool >= 1  # one image-pooling branch per pyramid level
-    assert counts["int8"]["QLinearConv"] == n_conv - n_pool, counts["int8"]
-    assert counts["int8"]["Conv"] == n_pool, counts["int8"]
+    n_head = 1  # one classifier (the graph here has one pyramid level)
+    assert counts["int8"]["QLinearConv"] == n_conv - n_pool - n_head, counts["int8"]
+    assert counts["int8"]["Conv"] == n_pool + n_head, counts["int8"]
 
 
 def test_image_pooling_nodes_are_the_pool_its_convolution_and_activation(
@@ -178,6 +180,34 @@ def test_image_pooling_nodes_are_the_pool_its_convolution_and_activation(
     n_pool = sum(op == "GlobalAveragePool" for op in ops.values())
     assert n_pool >= 1
     assert sorted(ops[n] for n in found) == sorted(["GlobalAveragePool", "Conv", "Relu"] * n_pool)
+
+
+def test_logit_head_nodes_are_the_classifier_and_what_follows_it(
+        trained: tuple[object, Path, Path], tmp_path: Path) -> None:
+    import onnx
+
+    from training_offline.export import logit_head_nodes
+
+    net, fp32, _ = trained
+    graph = onnx.load(str(fp32)).graph
+    ops = {n.name: n.op_type for n in graph.node}
+    found = logit_head_nodes(graph)
+    convs = [n for n in found if ops[n] == "Conv"]
+    assert len(convs) == 1
+    classifier = next(n for n in graph.node if n.name == convs[0])
+    weight = next(t for t in graph.initializer if t.name == classifier.input[1])
+    assert list(weight.dims)[:2] == [2, net.classifier.in_channels]  # type: ignore[attr-defined]
+    assert "Sigmoid" in {ops[n] for n in found}
+    # the same on a 3-level pyramid: one classifier per level, and nothing of the encoder
+    pyr = tmp_path / "pyr.onnx"
+    export_fp32(net, P, pyr, levels=3)  # type: ignore[arg-type]
+    g3 = onnx.load(str(pyr)).graph
+    ops3 = {n.name: n.op_type for n in g3.node}
+    found3 = logit_head_nodes(g3)
+    assert sum(ops3[n] == "Conv" for n in found3) == 3
+    assert {ops3[n] for n in found3} <= {"Conv", "Resize", "Shape", "Slice", "Concat",
+                                         "Constant", "Gather", "Unsqueeze", "Cast", "Sub",
+                                         "Sigmoid", "Max", "Mul", "Div", "Floor"}
 
 
 def test_manifest_follows_the_contract(trained: tuple[object, Path, Path]) -> None:
