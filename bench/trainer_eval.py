@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from edge.calib.rectify import Rectifier
+from edge.errors import EdgeError
 from edge.sources.replay import open_replay
 
 BoolMap = NDArray[np.bool_]
@@ -206,6 +208,14 @@ def model_table(manifest_path: Path, recordings: Sequence[Path]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except (EdgeError, OSError) as exc:  # a bad recording or manifest: one line, no traceback
+        print(f"trainer_eval: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.trainer_eval",
                                  description="The trainer's per-step figures against GT.")
     ap.add_argument("--work", type=Path)
