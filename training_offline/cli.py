@@ -43,13 +43,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="SLAM runs at once (default: the number of CPU cores)")
     p.add_argument("--work", type=Path, metavar="DIR",
                    help="work folder holding every step's outputs (default work/NAME)")
-    p.add_argument("--procedure", choices=["superimpose", "union"], default="superimpose",
-                   help="superimpose: one net per object, masks superimposed, a final net "
-                        "(the paper; default); union: one net on all propagated masks")
+    p.add_argument("--procedure", choices=["union", "superimpose"], default="union",
+                   help="union: one net on all recordings' propagated masks (default); "
+                        "superimpose: one net per object, their masks superimposed, a final "
+                        "net on them (the paper)")
     p.add_argument("--steps", type=int, metavar="N",
                    help="training steps of the final network (default 700)")
     p.add_argument("--steps-per-object", type=int, metavar="N",
-                   help="training steps of each per-object network (default 300)")
+                   help="training steps of each per-object network of --procedure "
+                        "superimpose (default 300)")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="the networks' training seed (default 0); the training varies with "
                         "it (BENCHMARKS.md): a rerun with another seed trains again and reuses "

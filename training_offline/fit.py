@@ -5,7 +5,14 @@
   (their union); the final network trained on all of them. An object that is still in one
   recording but moved in another is then labelled in both, and each net's inference is a
   smoothed version of the labels it learnt from.
-* ``union``: one network trained on the propagated masks of all recordings.
+* ``union`` (the default): one network trained on the propagated masks of all recordings.
+
+Which is better depends on what the final net is shown. Without the object pasted in close up
+(:mod:`training_offline.enlarge`), superimpose won: its wider labels made the close objects'
+recall. With it, the paste magnifies whatever the label holds, and the tighter propagated masks
+won (mean unseen IoU 0.750 against 0.725 over seeds 0-4, worst seed 0.732 against 0.704,
+static_book false-positive area 17 % against 21 %; BENCHMARKS.md, 2026-12-25). With one
+recording the two are the same.
 
 The result is cached in ``WORK/train/<procedure>/`` under the key of its inputs.
 """

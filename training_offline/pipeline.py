@@ -91,7 +91,11 @@ class TrainerConfig:
     refine: RefineParams = field(default_factory=RefineParams)
     propagate: PropagateParams = field(default_factory=PropagateParams)
     propagate_spacing_at_30hz: int = 45  # one vote source per 1.5 s of the anchors' span
-    procedure: str = "superimpose"  # or "union"
+    #: "union": the final net on every recording's propagated masks; "superimpose" (the
+    #: paper): a net per recording, their inferred masks superimposed, the final net on those.
+    #: With the object pasted in close up (enlarge) union was better on 4 of 5 seeds and had
+    #: less false-positive area on all 5 (BENCHMARKS.md, 2026-12-25): the default
+    procedure: str = "union"
     steps_per_object: int = 300
     steps_final: int = 700
     #: the final net's loss weight of the dynamic class (the per-object nets': TrainParams'
