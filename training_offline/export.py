@@ -129,8 +129,9 @@ def export_int8(fp32: Path, out: Path, calib: list[NDArray[np.float32]]) -> None
     The logit head stays in float too: the mask is where the two logits' difference crosses 0,
     and their 8-bit steps, taken over the whole range MinMax calibration saw, moved that edge.
     On a rebuild (2026-12-25) quantising it cost 0.13 IoU on one unseen recording (hard_dromedary
-    0.574 against fp32 0.700); in float every unseen recording was within 0.007 of fp32. It is a
-    1x1 convolution to two channels and the upsampling after it: no measurable time."""
+    0.574 against fp32 0.700); in float every unseen recording was within 0.007 of fp32. It
+    costs the upsampling of two channels to the input's size in float: 3.6 -> 4.0 ms per image
+    on the AVX2 EPYC (fp32: 4.5 ms; BENCHMARKS.md, 2026-12-25)."""
     import onnx
     from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
