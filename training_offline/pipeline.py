@@ -91,10 +91,8 @@ class TrainerConfig:
     refine: RefineParams = field(default_factory=RefineParams)
     propagate: PropagateParams = field(default_factory=PropagateParams)
     propagate_spacing_at_30hz: int = 45  # one vote source per 1.5 s of the anchors' span
-    #: "union": the final net on every recording's propagated masks; "superimpose" (the
-    #: paper): a net per recording, their inferred masks superimposed, the final net on those.
-    #: With the object pasted in close up (enlarge) union was better on 4 of 5 seeds and had
-    #: less false-positive area on all 5 (BENCHMARKS.md, 2026-12-25): the default
+    #: "union" or "superimpose" (the paper): training_offline.fit says what each does and why
+    #: union is the default
     procedure: str = "union"
     steps_per_object: int = 300
     steps_final: int = 700

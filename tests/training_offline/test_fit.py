@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +23,7 @@ def _results(n: int = 6) -> list[RecordingResult]:
     return out
 
 
-def _cfg(procedure: str | None = None) -> TrainerConfig:
-    tiny = {"steps_per_object": 2, "steps_final": 2, "input_w": 64, "input_h": 64, "width": 8}
-    return TrainerConfig(**tiny) if procedure is None else TrainerConfig(procedure=procedure,
-                                                                         **tiny)
+TINY = TrainerConfig(steps_per_object=2, steps_final=2, input_w=64, input_h=64, width=8)
 
 
 def _quiet(step: str, rec: str, done: int, total: int) -> None:
@@ -33,9 +31,8 @@ def _quiet(step: str, rec: str, done: int, total: int) -> None:
 
 
 def test_the_default_procedure_is_union_and_trains_one_net(tmp_path: Path) -> None:
-    cfg = _cfg()
-    assert cfg.procedure == "union"
-    _, info = fit(_results(), ["a", "b"], cfg, tmp_path, _quiet)
+    assert TINY.procedure == "union"
+    _, info = fit(_results(), ["a", "b"], TINY, tmp_path, _quiet)
     assert info["procedure"] == "union" and info["samples"] == 12  # every labelled frame
     files = sorted(p.name for p in (tmp_path / "train" / "union").rglob("*") if p.is_file())
     assert "final.pt" in files
@@ -43,7 +40,8 @@ def test_the_default_procedure_is_union_and_trains_one_net(tmp_path: Path) -> No
 
 
 def test_superimpose_trains_a_net_per_recording_and_saves_their_labels(tmp_path: Path) -> None:
-    _, info = fit(_results(), ["a", "b"], _cfg("superimpose"), tmp_path, _quiet)
+    _, info = fit(_results(), ["a", "b"], dataclasses.replace(TINY, procedure="superimpose"),
+                  tmp_path, _quiet)
     assert info["procedure"] == "superimpose"
     assert set(info["superimposed_label_px"]) == {"easy_car", "easy_dragon"}
     files = {p.name for p in (tmp_path / "train" / "superimpose").rglob("*") if p.is_file()}
