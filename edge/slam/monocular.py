@@ -10,12 +10,17 @@ reprojection within the chi-square threshold, parallax). The two keyframes and t
 are refined by bundle adjustment and the map is scaled so the median depth in the first
 keyframe is 1.
 
-One rule ORB-SLAM2 does not have: a map is made only when **most of the matched image moved**
-(the median displacement of all matches is at least half the minimum parallax, in pixels). With
-a still camera, features on a moving object that a mask missed can alone give an essential
+One rule ORB-SLAM2 does not have: a map is made only when **the camera moved**: the median
+displacement of all matches is at least half the minimum parallax, in pixels, *and* at most
+:data:`MAX_UNMOVED_SHARE` of the matches stayed within :data:`UNMOVED_PX` of where they were.
+With a still camera, features on a moving object that a mask missed can alone give an essential
 matrix with enough parallax, and the SLAM then starts a map that follows the object (a false
-start); the static background, the majority once the mask has removed most of the object, says
-the camera has not moved. The reference frame is kept while the camera is still.
+start). The static background says the camera has not moved: its matches do not move at all.
+The median alone is outvoted when the missed part of the object carries more matches than the
+background it hides (the dragon's wing close up in staticcam_dragon); a camera that moved enough
+for a map leaves almost no match in place (only points at infinity or at the focus of
+expansion), so a sizeable share of matches that did not move is the still camera's signature.
+The reference frame is kept while the camera is still.
 """
 
 from __future__ import annotations
@@ -132,15 +137,34 @@ def _check_motion(
 MIN_PARALLAX_DEG = 0.5
 
 
-def most_of_the_image_moved(p1: F64, p2: F64, fx: float,
-                            min_parallax_deg: float = MIN_PARALLAX_DEG) -> bool:
-    """Whether the median displacement of the matches ``p1 -> p2`` is at least half of
-    ``min_parallax_deg`` in pixels (``fx * tan``): a camera that moved enough for a map moves
-    most of the image at least that much."""
+#: A match displaced by less than this many pixels, and by less than :data:`UNMOVED_OF_MEDIAN`
+#: of the median displacement, did not move. The first bound lets one pixel of keypoint jitter
+#: (a level-0 corner lands on whole pixels; a noisy image moves it by one, diagonally 1.41) count
+#: as still; the second keeps that jitter from counting when the whole image moved only 2-3 px
+#: (a camera starting slowly), where a 1-px move is a real one.
+UNMOVED_PX = 1.5
+UNMOVED_OF_MEDIAN = 0.25
+#: Largest share of the matches that did not move when the camera moved. Measured where a map was
+#: made from a moving camera (every sample and long sequence, clean and noisy, 752x480 and
+#: 1280x720, raw EuRoC, the 1500-frame path; learned mask and none): at most 0.09; with a still
+#: camera and a moving object 0.15-0.39 (BENCHMARKS.md, "the still-camera gate").
+MAX_UNMOVED_SHARE = 0.12
+
+
+def camera_moved(p1: F64, p2: F64, fx: float,
+                 min_parallax_deg: float = MIN_PARALLAX_DEG) -> bool:
+    """Whether the matches ``p1 -> p2`` say the camera moved enough for a map: their median
+    displacement is at least half of ``min_parallax_deg`` in pixels (``fx * tan``), and no more
+    than :data:`MAX_UNMOVED_SHARE` of them did not move (a still background behind a moving
+    object; see :data:`UNMOVED_PX`)."""
     if p1.shape[0] == 0:
         return False
     d = np.linalg.norm(p2 - p1, axis=1)
-    return float(np.median(d)) >= 0.5 * fx * float(np.tan(np.radians(min_parallax_deg)))
+    median = float(np.median(d))
+    if median < 0.5 * fx * float(np.tan(np.radians(min_parallax_deg))):
+        return False
+    unmoved = d < min(UNMOVED_PX, UNMOVED_OF_MEDIAN * median)
+    return float(np.mean(unmoved)) <= MAX_UNMOVED_SHARE
 
 
 def reconstruct_two_view(p1: F64, p2: F64, K: F64, min_points: int = 50,
@@ -213,7 +237,7 @@ class MonocularInitializer:
             return None
         p1 = ref.uv[m.query]
         p2 = frame.uv[m.train]
-        if not most_of_the_image_moved(p1, p2, float(frame.camera.K[0, 0])):
+        if not camera_moved(p1, p2, float(frame.camera.K[0, 0])):
             return None  # the camera is (still) still: keep the reference and wait
         res = reconstruct_two_view(p1, p2, frame.camera.K)
         if res is None:

@@ -120,17 +120,48 @@ def test_a_still_camera_with_a_moving_object_makes_no_map() -> None:
     assert init.try_initialize(f3s, m) is not None
 
 
+def test_a_still_camera_makes_no_map_even_when_the_moving_object_is_the_majority() -> None:
+    # 70 % of the matches on an object the mask missed, moving while the camera stands still:
+    # their median displacement passes the parallax gate, but 30 % of the image did not move
+    # at all (without the unmoved-share rule this scene makes a map: the test fails then)
+    scene = make_scene(n_points=1500, seed=18, moving_fraction=0.7, moves_from=1,
+                       object_velocity=(0.1, 0.05, 0.0))
+    f1, _ = make_frame(scene, 0, np.eye(4), noise_px=0.5, stereo=False)
+    f2, _ = make_frame(scene, 1, np.eye(4), noise_px=0.5, stereo=False)
+    init = MonocularInitializer()
+    m = Map()
+    assert init.try_initialize(f1, m) is None
+    assert init.try_initialize(f2, m) is None and len(m.keyframes) == 0
+    assert init.reference is f1
+
+
 def test_the_motion_gate_is_half_the_minimum_parallax_in_pixels() -> None:
-    from edge.slam.monocular import MIN_PARALLAX_DEG, most_of_the_image_moved
+    from edge.slam.monocular import MIN_PARALLAX_DEG, camera_moved
 
     px = 0.5 * 458.0 * np.tan(np.radians(MIN_PARALLAX_DEG))  # 2.0 px at fx 458
     p1 = np.zeros((10, 2))
     moved = np.zeros((10, 2))
-    moved[:6, 0] = px * 1.05  # 6 of 10 moved just enough
-    assert most_of_the_image_moved(p1, moved, 458.0)
-    moved[:6, 0] = px * 0.95
-    assert not most_of_the_image_moved(p1, moved, 458.0)
+    moved[:, 0] = px * 1.05  # all moved just enough
+    assert camera_moved(p1, moved, 458.0)
+    moved[:, 0] = px * 0.95
+    assert not camera_moved(p1, moved, 458.0)
     moved[:4, 0] = 50.0  # 4 of 10 moved a lot, the rest not at all
     moved[4:, 0] = 0.0
-    assert not most_of_the_image_moved(p1, moved, 458.0)
-    assert not most_of_the_image_moved(np.zeros((0, 2)), np.zeros((0, 2)), 458.0)
+    assert not camera_moved(p1, moved, 458.0)
+    assert not camera_moved(np.zeros((0, 2)), np.zeros((0, 2)), 458.0)
+
+
+def test_the_gate_allows_a_few_unmoved_matches_and_no_more() -> None:
+    from edge.slam.monocular import MAX_UNMOVED_SHARE, UNMOVED_PX, camera_moved
+
+    n = 100
+    p1 = np.zeros((n, 2))
+    moved = np.zeros((n, 2))
+    moved[:, 0] = 10.0
+    k = int(MAX_UNMOVED_SHARE * n)  # points at infinity or at the focus of expansion
+    moved[:k, 0] = 0.9 * UNMOVED_PX  # jitter within a pixel and a half: did not move
+    assert camera_moved(p1, moved, 458.0)
+    moved[: k + 1, 0] = 0.9 * UNMOVED_PX  # one more: the still background of a still camera
+    assert not camera_moved(p1, moved, 458.0)
+    moved[: k + 1, 0] = 1.1 * UNMOVED_PX  # they moved a little: a camera that moves slowly
+    assert camera_moved(p1, moved, 458.0)
