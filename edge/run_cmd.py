@@ -36,7 +36,7 @@ from edge.mask.writer import MaskWriter
 from edge.publish.cli_args import add_publish_arguments, publisher_from_args
 from edge.record.outlier_log import OutlierLogWriter
 from edge.runtime import READ_AHEAD, EdgeRuntime, FrameResult, RuntimeConfig
-from edge.slam.point_motion import CHECK_SPAN_S
+from edge.slam.point_motion import CHECK_SPAN_S, LONG_CHECK_SPAN_S
 from edge.sources.base import CountsDrops, StereoSource
 from edge.sources.camera_args import (
     add_camera_arguments,
@@ -85,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-point-motion-check", action="store_true",
                    help="stereo: let a keyframe's new close points into the map without "
                         f"checking that they did not move since a frame {CHECK_SPAN_S:g} s earlier "
+                        f"and were not seen elsewhere {LONG_CHECK_SPAN_S or 0:g} s earlier "
                         "(ORB-SLAM2's behaviour; the check keeps objects the mask missed out)")
     p.add_argument("--sync-mapping", action="store_true",
                    help="run local mapping inline after each keyframe instead of in its own "
@@ -207,8 +208,10 @@ def format_summary(what: str, kind: str, rectifier: Rectifier, s: dict[str, Any]
     lines.append(f"  keyframes removed: {mp['keyframes_culled']} redundant, "
                  f"{mp['keyframes_forgotten']} oldest at the cap")
     if s.get("new_points_held_back"):
+        also = (f", or were seen elsewhere {LONG_CHECK_SPAN_S:g} s earlier"
+                if LONG_CHECK_SPAN_S else "")
         lines.append(f"  new close points held back: {s['new_points_held_back']} (they moved "
-                     f"since a frame {CHECK_SPAN_S:g} s earlier: not static)")
+                     f"since a frame {CHECK_SPAN_S:g} s earlier{also}: not static)")
     lines.extend(_blind_lines(s))
     lines.extend(_state_change_lines(s))
     return "\n".join(lines)

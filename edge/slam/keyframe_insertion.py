@@ -16,7 +16,7 @@ from edge.slam.frame import Frame
 from edge.slam.keyframe import KeyFrame
 from edge.slam.keyframe_policy import KeyframeContext
 from edge.slam.map import Map
-from edge.slam.point_motion import still_since
+from edge.slam.point_motion import seen_elsewhere, still_since
 from edge.slam.tracking_types import KeyframeSink, TrackingConfig
 
 #: Stereo keyframes get at least this many of their nearest stereo keypoints as points.
@@ -52,10 +52,12 @@ def keyframe_context(
 
 
 def insert_keyframe(frame: Frame, slam_map: Map, config: TrackingConfig,
-                    earlier: Frame | None = None) -> tuple[KeyFrame, int]:
+                    earlier: Frame | None = None,
+                    long_ago: Frame | None = None) -> tuple[KeyFrame, int]:
     """Make ``frame`` (tracked) a keyframe of ``slam_map``; returns it (not yet queued) and the
     number of new close points held back because they moved since ``earlier`` (a tracked frame
-    of the same map, a little older; None: no check)."""
+    of the same map, a little older; None: no check) or were seen elsewhere by ``long_ago``
+    (one older still; None: no second check). See :mod:`edge.slam.point_motion`."""
     kf = KeyFrame.from_frame(slam_map.new_keyframe_id(), frame)
     slam_map.add_keyframe(kf)
     kps = np.flatnonzero(kf.point_rows >= 0)
@@ -65,16 +67,18 @@ def insert_keyframe(frame: Frame, slam_map: Map, config: TrackingConfig,
     if not config.mono:
         held = create_close_points(kf, slam_map,
                                    config.close_depth_baselines * kf.camera.baseline_m,
-                                   earlier=earlier if config.check_new_point_motion else None)
+                                   earlier=earlier if config.check_new_point_motion else None,
+                                   long_ago=long_ago if config.check_new_point_motion else None)
     return kf, held
 
 
 def create_close_points(kf: KeyFrame, slam_map: Map, close_depth_m: float,
-                        earlier: Frame | None = None) -> int:
+                        earlier: Frame | None = None, long_ago: Frame | None = None) -> int:
     """New points from the keyframe's stereo depth: every untracked stereo keypoint closer than
     ``close_depth_m``, and in any case the nearest ones until :data:`MIN_CLOSE_POINTS`
     keypoints (tracked or new) are covered; with ``earlier``, only those that pass
-    :func:`~edge.slam.point_motion.still_since`. Returns the number held back."""
+    :func:`~edge.slam.point_motion.still_since`, and with ``long_ago`` too, not those
+    :func:`~edge.slam.point_motion.seen_elsewhere` says moved. Returns the number held back."""
     valid = np.flatnonzero(np.isfinite(kf.depth_m) & (kf.depth_m > 0))
     if valid.shape[0] == 0:
         return 0
@@ -86,6 +90,8 @@ def create_close_points(kf: KeyFrame, slam_map: Map, close_depth_m: float,
     held = 0
     if earlier is not None and new.shape[0]:
         still = still_since(kf, new, earlier)
+        if long_ago is not None:
+            still &= ~seen_elsewhere(kf, new, long_ago)
         held = int(new.shape[0] - still.sum())
         new = new[still]
     if new.shape[0]:

@@ -17,6 +17,13 @@ its depth noise and the poses' error); a corner on a moving object is displaced 
 own motion over that time; a corner the earlier frame did not detect cannot be vouched for and
 waits for a later keyframe. Static points held back this way are made later by the next
 keyframes or by local mapping's triangulation, so the cost is a few points, not tracking.
+
+A second, longer look back (:data:`LONG_CHECK_SPAN_S`, about 0.6 s) catches what moves too
+slowly to leave the tolerance in 0.15 s: a part of an object the mask missed, drifting a few
+pixels a second (the dragon's wing in front of a still camera). There a point is held back only
+when the older frame *saw it elsewhere*: a corner that frame did not detect (the camera moved
+on, or it was hidden) is judged by the short check alone, so a moving camera keeps its new
+points.
 """
 
 from __future__ import annotations
@@ -40,23 +47,27 @@ MAX_LEVEL_PX = 2.0
 SEARCH_RADIUS_PX = 15.0
 
 
-def check_gap_frames(fps: float) -> int:
-    """Frames between a keyframe and the frame it is checked against at ``fps``: at least 1."""
-    return max(1, round(CHECK_SPAN_S * fps))
+#: Seconds back to the older frame of the second check (see the module docstring); None: no
+#: second check.
+LONG_CHECK_SPAN_S: float | None = 0.6
 
 
-def still_since(
-    kf: KeyFrame, kps: NDArray[np.intp], earlier: Frame, *, max_level_px: float = MAX_LEVEL_PX
-) -> NDArray[np.bool_]:
-    """``(m,)`` True where keypoint ``kps[i]`` of ``kf`` (with stereo depth) is where a static
-    point would have been seen in ``earlier`` (a tracked frame of the same map).
+def check_gap_frames(fps: float, span_s: float = CHECK_SPAN_S) -> int:
+    """Frames between a keyframe and the frame it is checked against at ``fps`` (``span_s``
+    seconds back): at least 1."""
+    return max(1, round(span_s * fps))
+
+
+def level_displacement(kf: KeyFrame, kps: NDArray[np.intp], earlier: Frame) -> NDArray[np.float64]:
+    """``(m,)`` how far, in pixels of its pyramid level, keypoint ``kps[i]`` of ``kf`` (with
+    stereo depth) lies in ``earlier`` (a tracked frame of the same map) from where a static point
+    would be; NaN where ``earlier`` has no matching keypoint.
 
     Its stereo point is projected into ``earlier`` with that frame's pose and matched there by
-    descriptor (ORB-SLAM2's projection search, radius :data:`SEARCH_RADIUS_PX`); True when a match
-    exists and lies within ``max_level_px`` pixels of the keypoint's level from the projection.
+    descriptor (ORB-SLAM2's projection search, radius :data:`SEARCH_RADIUS_PX`).
     """
     kps = np.asarray(kps, dtype=np.intp)
-    out = np.zeros(kps.shape[0], dtype=np.bool_)
+    out = np.full(kps.shape[0], np.nan)
     if kps.shape[0] == 0 or len(earlier) == 0 or earlier.T_cam_world is None:
         return out
     cam = kf.camera
@@ -79,5 +90,23 @@ def still_since(
     uv, _ = project(transform_points(earlier.T_cam_world, xyz[q]), ecam.fx, ecam.fy, ecam.cx,
                     ecam.cy)
     moved = np.linalg.norm(uv - earlier.uv[t], axis=1) / LEVEL_SCALE[kf.keypoints.octave[kps[q]]]
-    out[q] = moved <= max_level_px
+    out[q] = moved
     return out
+
+
+def still_since(
+    kf: KeyFrame, kps: NDArray[np.intp], earlier: Frame, *, max_level_px: float = MAX_LEVEL_PX
+) -> NDArray[np.bool_]:
+    """``(m,)`` True where keypoint ``kps[i]`` of ``kf`` is where a static point would have been
+    seen in ``earlier``: a match exists within ``max_level_px`` (:func:`level_displacement`)."""
+    d = level_displacement(kf, kps, earlier)
+    return np.nan_to_num(d, nan=np.inf) <= max_level_px
+
+
+def seen_elsewhere(
+    kf: KeyFrame, kps: NDArray[np.intp], earlier: Frame, *, max_level_px: float = MAX_LEVEL_PX
+) -> NDArray[np.bool_]:
+    """``(m,)`` True where ``earlier`` saw keypoint ``kps[i]`` of ``kf`` farther than
+    ``max_level_px`` from where a static point would be: it moved. False where it was not seen."""
+    d = level_displacement(kf, kps, earlier)
+    return np.nan_to_num(d, nan=-np.inf) > max_level_px

@@ -24,6 +24,7 @@ from itertools import chain
 import numpy as np
 from numpy.typing import NDArray
 
+from edge.slam import point_motion
 from edge.slam.frame import Frame
 from edge.slam.geometry import interpolate_pose, orthonormalize
 from edge.slam.keyframe import KeyFrame
@@ -96,9 +97,12 @@ class Tracker:
         self.change_counts: Counter[str] = Counter()
         self._pending: list[Frame] = []
         #: Recent frames tracked in the current map, newest last: a keyframe's new close points
-        #: are checked against the one :func:`check_gap_frames` frames back.
+        #: are checked against the one :func:`check_gap_frames` frames back, and against the one
+        #: ``point_motion.LONG_CHECK_SPAN_S`` back (``_long_gap``, 0: no second check).
         self._gap = check_gap_frames(config.fps)
-        self._recent: deque[Frame] = deque(maxlen=self._gap + 1)
+        span = point_motion.LONG_CHECK_SPAN_S
+        self._long_gap = check_gap_frames(config.fps, span) if span else 0
+        self._recent: deque[Frame] = deque(maxlen=max(self._gap, self._long_gap) + 1)
         #: New close points of keyframes held back because they moved (see ``point_motion``).
         self.new_points_held_back = 0
 
@@ -457,10 +461,10 @@ class Tracker:
         return res.n_inliers >= need
 
     # -- keyframes --------------------------------------------------------------------------
-    def _earlier(self, frame: Frame) -> Frame | None:
-        """The newest frame tracked in this map at least the check's gap before ``frame``."""
+    def _earlier(self, frame: Frame, gap: int) -> Frame | None:
+        """The newest frame tracked in this map at least ``gap`` frames before ``frame``."""
         for old in reversed(self._recent):
-            if old.index <= frame.index - self._gap:
+            if old.index <= frame.index - gap:
                 return old
         return None
 
@@ -476,7 +480,9 @@ class Tracker:
             if not ctx.mapping_idle and keyframe_wanted(ctx):
                 self.mapper.interrupt_ba()  # so that mapping can take the next one
             return False
-        kf, held = insert_keyframe(frame, self.map, self.config, self._earlier(frame))
+        long_ago = self._earlier(frame, self._long_gap) if self._long_gap else None
+        kf, held = insert_keyframe(frame, self.map, self.config, self._earlier(frame, self._gap),
+                                   long_ago)
         self.new_points_held_back += held
         self.ref_kf = kf
         self.last_kf_index = frame.index

@@ -64,7 +64,8 @@ class TrackingConfig:
     #: Monocular: frames kept while initialising, localised once the first map exists.
     pending_frames: int = 60
     #: Stereo: a keyframe's new close points must not have moved since a frame tracked about
-    #: 0.15 s earlier (:mod:`edge.slam.point_motion`; not in ORB-SLAM2).
+    #: 0.15 s earlier, nor have been seen elsewhere by one about 0.6 s earlier
+    #: (:mod:`edge.slam.point_motion`; not in ORB-SLAM2).
     check_new_point_motion: bool = True
 
 

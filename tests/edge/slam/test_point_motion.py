@@ -8,9 +8,15 @@ from numpy.typing import NDArray
 
 from edge.slam.frame import Frame
 from edge.slam.keyframe import KeyFrame
+from edge.slam.keyframe_insertion import create_close_points
 from edge.slam.local_mapping import LocalMapping, MappingConfig
 from edge.slam.map import Map
-from edge.slam.point_motion import check_gap_frames, still_since
+from edge.slam.point_motion import (
+    LONG_CHECK_SPAN_S,
+    check_gap_frames,
+    seen_elsewhere,
+    still_since,
+)
 from edge.slam.stereo_init import StereoInitializer
 from edge.slam.tracking import Tracker
 from edge.slam.tracking_types import TrackingConfig
@@ -39,6 +45,65 @@ def test_a_static_point_passes_and_a_moved_one_does_not() -> None:
     assert still[moved].mean() < 0.05
     # an earlier frame without a pose vouches for nothing
     assert not still_since(kf, kps, make_frame(scene, 2, poses[2], clutter=0)[0]).any()
+
+
+def test_a_slow_mover_passes_the_short_check_and_is_caught_by_the_long_one() -> None:
+    """A still camera; the object drifts 0.2 cm per frame (about 0.2 px a frame at 3-4.5 m): in
+    3 frames it stays inside the short check's tolerance, in 20 it is seen well away from where
+    a static point would be. Static points are not seen elsewhere, and a point the older frame
+    did not see (hidden there) is not judged by it."""
+    scene = make_scene(n_points=1500, seed=12, moving_fraction=0.3, moves_from=0,
+                       object_velocity=(0.002, 0.0, 0.0))
+    T = np.eye(4)
+    frames = {}
+    for i in (0, 17, 20):
+        frames[i], pid = make_frame(scene, i, T, noise_px=0.1)
+        frames[i].T_cam_world = T
+    kf = KeyFrame.from_frame(0, frames[20])
+    kps = np.flatnonzero(np.isfinite(kf.depth_m) & (kf.depth_m > 0))
+    scene_idx = pid[kps]
+    static = (scene_idx >= 0) & ~scene.moving[np.maximum(scene_idx, 0)]
+    moved = (scene_idx >= 0) & scene.moving[np.maximum(scene_idx, 0)]
+    assert static.sum() > 300 and moved.sum() > 150
+    short = still_since(kf, kps, frames[17])
+    assert short[static].mean() > 0.9 and short[moved].mean() > 0.9  # too slow for it
+    elsewhere = seen_elsewhere(kf, kps, frames[0])
+    assert elsewhere[moved].mean() > 0.9
+    assert elsewhere[static].mean() < 0.02
+    hidden, _ = _masked(*make_frame(scene, 0, T, noise_px=0.1), scene.moving)
+    hidden.T_cam_world = T
+    assert not seen_elsewhere(kf, kps, hidden)[moved].any()
+
+
+def test_a_keyframe_maps_no_slow_mover_when_it_has_the_older_frame() -> None:
+    """``create_close_points`` with the short check only maps the slowly drifting object's close
+    points; with the older frame as well it holds them back and still maps the static ones."""
+    scene = make_scene(n_points=1500, seed=12, moving_fraction=0.3, moves_from=0,
+                       object_velocity=(0.002, 0.0, 0.0))
+    T = np.eye(4)
+    frames = {}
+    for i in (0, 17, 20):
+        frames[i], pid = make_frame(scene, i, T, noise_px=0.1)
+        frames[i].T_cam_world = T
+    on_object = {}
+    for name, long_ago in (("short only", None), ("both", frames[0])):
+        m = Map()
+        kf = KeyFrame.from_frame(m.new_keyframe_id(), frames[20])
+        m.add_keyframe(kf)
+        create_close_points(kf, m, close_depth_m=100.0, earlier=frames[17], long_ago=long_ago)
+        made = np.flatnonzero(kf.point_rows >= 0)
+        idx = pid[made]
+        on_object[name] = int(scene.moving[idx[idx >= 0]].sum())
+        static_made = int((~scene.moving[idx[idx >= 0]]).sum())
+        assert static_made > 300, name
+    assert on_object["short only"] > 150
+    assert on_object["both"] < 5
+
+
+def test_the_older_frame_is_about_0_6_s_back() -> None:
+    assert LONG_CHECK_SPAN_S is not None
+    assert check_gap_frames(20.0, LONG_CHECK_SPAN_S) == 12
+    assert check_gap_frames(30.0, LONG_CHECK_SPAN_S) == 18
 
 
 @pytest.mark.parametrize("fps, gap", [(20.0, 3), (30.0, 4), (10.0, 2), (1.0, 1)])
