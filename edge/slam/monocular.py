@@ -12,7 +12,7 @@ keyframe is 1.
 
 One rule ORB-SLAM2 does not have: a map is made only when **the camera moved**: the median
 displacement of all matches is at least half the minimum parallax, in pixels, *and* at most
-:data:`MAX_UNMOVED_SHARE` of the matches stayed within :data:`UNMOVED_PX` of where they were.
+:data:`MAX_UNMOVED_SHARE` of the matches did not move (see :data:`UNMOVED_PX`).
 With a still camera, features on a moving object that a mask missed can alone give an essential
 matrix with enough parallax, and the SLAM then starts a map that follows the object (a false
 start). The static background says the camera has not moved: its matches do not move at all.

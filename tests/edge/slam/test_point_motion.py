@@ -20,7 +20,7 @@ from edge.slam.point_motion import (
 from edge.slam.stereo_init import StereoInitializer
 from edge.slam.tracking import Tracker
 from edge.slam.tracking_types import TrackingConfig
-from tests.edge.slam.synthetic import make_frame, make_scene, trajectory
+from tests.edge.slam.synthetic import Scene, make_frame, make_scene, trajectory
 
 
 def test_a_static_point_passes_and_a_moved_one_does_not() -> None:
@@ -47,18 +47,25 @@ def test_a_static_point_passes_and_a_moved_one_does_not() -> None:
     assert not still_since(kf, kps, make_frame(scene, 2, poses[2], clutter=0)[0]).any()
 
 
+def _slow_mover_frames() -> tuple[Scene, dict[int, Frame], NDArray[np.int64]]:
+    """A still camera (tracked, at the origin) at frames 0, 17 and 20; 30 % of the points drift
+    0.2 cm per frame (about 0.2 px a frame at 3-4.5 m). Returns the scene, the frames and the
+    scene point index per keypoint of frame 20 (the keyframe's)."""
+    scene = make_scene(n_points=1500, seed=12, moving_fraction=0.3, moves_from=0,
+                       object_velocity=(0.002, 0.0, 0.0))
+    frames = {}
+    for i in (0, 17, 20):
+        frames[i], pid = make_frame(scene, i, np.eye(4), noise_px=0.1)
+        frames[i].T_cam_world = np.eye(4)
+    return scene, frames, pid
+
+
 def test_a_slow_mover_passes_the_short_check_and_is_caught_by_the_long_one() -> None:
     """A still camera; the object drifts 0.2 cm per frame (about 0.2 px a frame at 3-4.5 m): in
     3 frames it stays inside the short check's tolerance, in 20 it is seen well away from where
     a static point would be. Static points are not seen elsewhere, and a point the older frame
     did not see (hidden there) is not judged by it."""
-    scene = make_scene(n_points=1500, seed=12, moving_fraction=0.3, moves_from=0,
-                       object_velocity=(0.002, 0.0, 0.0))
-    T = np.eye(4)
-    frames = {}
-    for i in (0, 17, 20):
-        frames[i], pid = make_frame(scene, i, T, noise_px=0.1)
-        frames[i].T_cam_world = T
+    scene, frames, pid = _slow_mover_frames()
     kf = KeyFrame.from_frame(0, frames[20])
     kps = np.flatnonzero(np.isfinite(kf.depth_m) & (kf.depth_m > 0))
     scene_idx = pid[kps]
@@ -70,21 +77,15 @@ def test_a_slow_mover_passes_the_short_check_and_is_caught_by_the_long_one() -> 
     elsewhere = seen_elsewhere(kf, kps, frames[0])
     assert elsewhere[moved].mean() > 0.9
     assert elsewhere[static].mean() < 0.02
-    hidden, _ = _masked(*make_frame(scene, 0, T, noise_px=0.1), scene.moving)
-    hidden.T_cam_world = T
+    hidden, _ = _masked(*make_frame(scene, 0, np.eye(4), noise_px=0.1), scene.moving)
+    hidden.T_cam_world = np.eye(4)
     assert not seen_elsewhere(kf, kps, hidden)[moved].any()
 
 
 def test_a_keyframe_maps_no_slow_mover_when_it_has_the_older_frame() -> None:
     """``create_close_points`` with the short check only maps the slowly drifting object's close
     points; with the older frame as well it holds them back and still maps the static ones."""
-    scene = make_scene(n_points=1500, seed=12, moving_fraction=0.3, moves_from=0,
-                       object_velocity=(0.002, 0.0, 0.0))
-    T = np.eye(4)
-    frames = {}
-    for i in (0, 17, 20):
-        frames[i], pid = make_frame(scene, i, T, noise_px=0.1)
-        frames[i].T_cam_world = T
+    scene, frames, pid = _slow_mover_frames()
     on_object = {}
     for name, long_ago in (("short only", None), ("both", frames[0])):
         m = Map()

@@ -97,12 +97,12 @@ def test_no_motion_gives_no_reconstruction() -> None:
     assert reconstruct_two_view(f1.uv, f1.uv.copy(), f1.camera.K) is None
 
 
-def test_a_still_camera_with_a_moving_object_makes_no_map() -> None:
-    # a third of the points move rigidly (an object the mask missed) while the camera is still:
-    # the two-view fit finds a motion with enough parallax, but most of the image did not move
-    # (without the gate this scene makes a map: the test fails with the rule removed)
-    scene = make_scene(n_points=1500, seed=18, moving_fraction=0.3, moves_from=1,
-                       object_velocity=(0.1, 0.0, 0.0))
+def _assert_no_map_from_a_still_camera(moving_fraction: float,
+                                       velocity: tuple[float, float, float]) -> Map:
+    """Two views from a still camera while ``moving_fraction`` of the points move by
+    ``velocity`` (m per frame): no map, and the first view kept as the reference."""
+    scene = make_scene(n_points=1500, seed=18, moving_fraction=moving_fraction, moves_from=1,
+                       object_velocity=velocity)
     f1, _ = make_frame(scene, 0, np.eye(4), noise_px=0.5, stereo=False)
     f2, _ = make_frame(scene, 1, np.eye(4), noise_px=0.5, stereo=False)
     init = MonocularInitializer()
@@ -110,6 +110,14 @@ def test_a_still_camera_with_a_moving_object_makes_no_map() -> None:
     assert init.try_initialize(f1, m) is None
     assert init.try_initialize(f2, m) is None and len(m.keyframes) == 0
     assert init.reference is f1  # kept while the camera is still
+    return m
+
+
+def test_a_still_camera_with_a_moving_object_makes_no_map() -> None:
+    # a third of the points move rigidly (an object the mask missed) while the camera is still:
+    # the two-view fit finds a motion with enough parallax, but most of the image did not move
+    # (without the gate this scene makes a map: the test fails with the rule removed)
+    m = _assert_no_map_from_a_still_camera(moving_fraction=0.3, velocity=(0.1, 0.0, 0.0))
     # the camera then moves: the map is made from the same reference
     T3 = se3_exp(np.array([-0.3, 0.0, -0.05, 0.0, 0.02, 0.0]))
     still = make_scene(n_points=1500, seed=17)  # the object back at rest, for a clean check
@@ -124,15 +132,7 @@ def test_a_still_camera_makes_no_map_even_when_the_moving_object_is_the_majority
     # 70 % of the matches on an object the mask missed, moving while the camera stands still:
     # their median displacement passes the parallax gate, but 30 % of the image did not move
     # at all (without the unmoved-share rule this scene makes a map: the test fails then)
-    scene = make_scene(n_points=1500, seed=18, moving_fraction=0.7, moves_from=1,
-                       object_velocity=(0.1, 0.05, 0.0))
-    f1, _ = make_frame(scene, 0, np.eye(4), noise_px=0.5, stereo=False)
-    f2, _ = make_frame(scene, 1, np.eye(4), noise_px=0.5, stereo=False)
-    init = MonocularInitializer()
-    m = Map()
-    assert init.try_initialize(f1, m) is None
-    assert init.try_initialize(f2, m) is None and len(m.keyframes) == 0
-    assert init.reference is f1
+    _assert_no_map_from_a_still_camera(moving_fraction=0.7, velocity=(0.1, 0.05, 0.0))
 
 
 def test_the_motion_gate_is_half_the_minimum_parallax_in_pixels() -> None:
